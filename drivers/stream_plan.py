@@ -170,7 +170,10 @@ class PlanCursor:
                 self.pass_no = after // m
                 self.passes_completed = self.pass_no
                 self._enter("loop", self.loop, after % m)
-            else:
+            else:  # the run-up went past the end of the last pass: every pass is done
+                m = len(self.loop)
+                done = self.resume_join // m
+                self.passes_completed = done if self.loops is None else min(done, self.loops)
                 self._enter("stop", after)
             return
         # end of a loop pass (the stop segment is terminal, so it never gets here)

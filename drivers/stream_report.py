@@ -146,9 +146,11 @@ class StreamReport:
     loops_completed : int
         Full passes through the loop.
     lead_in_samples : int
-        Lead-in samples sent.
+        Lead-in samples sent (a lead-in re-planned after a host pause included).
     lead_in_duration : float
-        Duration of the planned lead-in (s); 0 when none was needed.
+        Duration of the lead-in as streamed (s): from its first setpoint to its last, the
+        device's holds during host pauses included; 0 when none was sent. It differs from
+        `lead_in_planned` after a pause in the lead-in or a stop during it.
     stop_samples : int
         Samples sent on the stop-on-path (deceleration to rest).
     missed_deadlines : int
@@ -195,6 +197,8 @@ class StreamReport:
         Samples sent on transitions between plans.
     device : DeviceReport or None
         ``driver.report()`` at the end of the stream (None if it failed).
+    lead_in_planned : float
+        Duration of the lead-in planned before motion (s); 0 when none was needed.
     """
 
     stop_reason: str
@@ -222,6 +226,7 @@ class StreamReport:
     plan: str = ""
     switches: tuple[SwitchRecord, ...] = ()
     transition_samples: int = 0
+    lead_in_planned: float = 0.0
 
     @property
     def interrupted(self) -> bool:
@@ -245,8 +250,8 @@ class StreamReport:
         lines = [
             f"stream {self.stop_reason}: {self.samples_sent} samples at {self.rate:g} Hz "
             f"in {self.duration:.3f} s",
-            f"  loops completed: {self.loops_completed}; lead-in: {self.lead_in_duration:.3f} s "
-            f"({self.lead_in_samples} samples); stop on path: {self.stop_samples} samples",
+            f"  loops completed: {self.loops_completed}; lead-in: {self._lead_in()}; "
+            f"stop on path: {self.stop_samples} samples",
             f"  lateness: p50 {ms(self.lateness_p50)}, p99 {ms(self.lateness_p99)}, "
             f"max {ms(self.lateness_max)}; missed deadlines: {self.missed_deadlines}",
         ]
@@ -273,6 +278,16 @@ class StreamReport:
         if not self.ended_on_path:
             lines.append("  cut short: the device's own stop() brought it to rest (not on path)")
         return "\n".join(lines)
+
+    def _lead_in(self) -> str:
+        """The lead-in as streamed, and as planned where that differs (a pause, a stop)."""
+        text = f"{self.lead_in_duration:.3f} s ({self.lead_in_samples} samples"
+        if abs(self.lead_in_duration - self.lead_in_planned) > 0.5 / self.rate:
+            text += f"; planned {self.lead_in_planned:.3f} s"
+            held = [p for p in self.pauses if p.phase == "lead-in" and not p.ended]
+            if held:
+                text += f", {len(held)} host pause(s) in it"
+        return text + ")"
 
     def _pause_table(self) -> list[str]:
         """One row per resume: when, how long the device held, the phase slip, where."""
@@ -339,7 +354,7 @@ class Stats:
         reason: str,
         *,
         loops_completed: int,
-        lead_in_duration: float,
+        lead_in_planned: float,
         rate: float,
         duration: float,
         ended_on_path: bool,
@@ -349,13 +364,18 @@ class Stats:
     ) -> StreamReport:
         """The :class:`StreamReport` of these statistics and the given facts of the run."""
         p50, p99, pmax = self.percentiles()
+        lead = self.by_phase["lead-in"]
+        # as streamed: one period a sample after the first, plus the holds in the lead-in
+        streamed = 0.0 if not lead else (lead - 1) / rate + sum(
+            p.gap - 1.0 / rate for p in self.pauses if p.phase == "lead-in" and not p.ended)
         cpu50, cpu99 = self.cpu_percentiles()
         return StreamReport(
             stop_reason=reason,
             samples_sent=self.sent,
             loops_completed=loops_completed,
-            lead_in_samples=self.by_phase["lead-in"],
-            lead_in_duration=lead_in_duration,
+            lead_in_samples=lead,
+            lead_in_duration=streamed,
+            lead_in_planned=lead_in_planned,
             stop_samples=self.by_phase["stop"],
             missed_deadlines=self.missed,
             lateness_p50=p50,

@@ -763,7 +763,7 @@ class Streamer:
         return stats.report(
             reason,
             loops_completed=cursor.passes_completed,
-            lead_in_duration=0.0 if lead is None else float(lead.duration),
+            lead_in_planned=0.0 if lead is None else float(lead.duration),
             rate=self._rate,
             duration=(last_send - t0) if stats.sent else 0.0,
             ended_on_path=on_path,

@@ -45,9 +45,9 @@ def plan(home: Rotation, limits: Limits) -> Trajectory:
 
 
 def stream_with_pauses(
-    name: str, limits: Limits, pauses: dict[int, float]
+    name: str, limits: Limits, pauses: dict[int, float], loops: int = 2
 ) -> tuple[list[TickInfo], list[int], Any]:
-    """Stream two loops (lead-in from an offset start) with `pauses` (tick -> seconds)."""
+    """Stream `loops` loops (lead-in from an offset start) with `pauses` (tick -> seconds)."""
     clock = FakeClock(lateness=lambda tick: pauses.get(tick, 0.0))
     with drivers.open(name, limits=limits) as device:
         traj = plan(device.read_orientation() * Rotation.from_rotvec([0.05, 0.0, 0.1]), limits)
@@ -58,7 +58,7 @@ def stream_with_pauses(
             ticks.append(info)
             counts.append(device.monitor.violation_count)
 
-        report = Streamer(device, traj, limits, clock=clock, loops=2, on_tick=on_tick).run()
+        report = Streamer(device, traj, limits, clock=clock, loops=loops, on_tick=on_tick).run()
         holds = device.monitor.holds
     assert len(holds) == len(report.pauses)  # every pause was a hold, the device was told
     for hold, pause in zip(holds, report.pauses, strict=True):
@@ -138,6 +138,43 @@ def test_a_short_late_tick_is_not_a_hold() -> None:
     check(ticks, counts, limits, report)
     assert report.resumes == 0 and report.missed_deadlines == 0
     assert counts[-1] == 0
+
+
+@pytest.mark.parametrize("loops", [1, 2])
+def test_a_resume_that_runs_past_the_end_of_the_last_pass_counts_every_pass(loops: int) -> None:
+    """A pause a few samples before the end of the last pass: the run-up rejoins past its end
+    and goes straight into the final stop; the passes it finished count as completed."""
+    limits = Limits(1.0, 3.0)
+    ticks, _, plain = stream_with_pauses("sim-arm", limits, {}, loops)
+    first_stop = next(i for i, t in enumerate(ticks) if t.phase == "stop")
+    ticks, counts, report = stream_with_pauses("sim-arm", limits, {first_stop - 3: 0.3}, loops)
+    check(ticks, counts, limits, report)
+    phases = [t.phase for t in ticks]
+    last_resume = len(phases) - 1 - phases[::-1].index("resume")
+    assert phases[last_resume + 1] == "stop"  # the run-up went past the last pass's end
+    assert report.resumes == 1 and report.pauses[0].phase == "loop"
+    assert report.loops_completed == plain.loops_completed == loops
+    assert all(t.loop == loops for t in ticks if t.phase == "stop")
+    assert f"loops completed: {loops};" in report.format()
+
+
+def test_the_report_gives_the_lead_in_as_streamed_after_a_pause_in_it() -> None:
+    """A hold in the lead-in re-plans it from where the device held: the report's lead-in is
+    what was streamed (first to last lead-in setpoint, the hold included), next to the plan."""
+    limits = Limits(1.0, 3.0)
+    ticks, _, plain = stream_with_pauses("sim-pan-tilt", limits, {}, 1)
+    ticks, counts, report = stream_with_pauses("sim-pan-tilt", limits, {10: 0.3}, 1)
+    check(ticks, counts, limits, report)
+    lead = [t for t in ticks if t.phase == "lead-in"]
+    assert report.pauses[0].phase == "lead-in" and len(lead) == report.lead_in_samples
+    assert report.lead_in_duration == pytest.approx(lead[-1].sent_at - lead[0].sent_at)
+    assert report.lead_in_duration > plain.lead_in_duration + 0.3 - PERIOD
+    assert report.lead_in_planned == pytest.approx(plain.lead_in_duration)
+    assert plain.lead_in_planned == pytest.approx(plain.lead_in_duration)
+    assert (f"lead-in: {report.lead_in_duration:.3f} s ({len(lead)} samples; planned "
+            f"{plain.lead_in_duration:.3f} s, 1 host pause(s) in it)") in report.format()
+    assert f"lead-in: {plain.lead_in_duration:.3f} s ({plain.lead_in_samples} samples);" in (
+        plain.format())
 
 
 def test_resume_starts_at_rest_at_the_held_sample_of_any_loop() -> None:
