@@ -11,7 +11,6 @@ import argparse
 import dataclasses
 import io
 import json
-import logging
 import math
 import signal
 import threading
@@ -197,7 +196,7 @@ def cmd_run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
                             on_tick=progress if live is None else live.on_tick,
                             label=f"{Path(args.keys).name} #0" if live is not None else "")
         if args.check_only:
-            with _signals_stop_like_ctrl_c(err):
+            with _signals_stop_like_ctrl_c():
                 text.write(streamer.check().format() + "\n")
             if args.json:
                 out.write(json.dumps({"keys": str(kf.source), "driver": name,
@@ -213,7 +212,7 @@ def cmd_run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         text.flush()
         report: Any
         try:
-            with _signals_stop_like_ctrl_c(err) as received:
+            with _signals_stop_like_ctrl_c() as received:
                 report = streamer.run()
         except KeyboardInterrupt:
             report = streamer.report
@@ -336,12 +335,12 @@ def _ended_well(report: Any) -> bool:
 
 
 @contextmanager
-def _signals_stop_like_ctrl_c(err: TextIO) -> Iterator[list[str]]:
+def _signals_stop_like_ctrl_c() -> Iterator[list[str]]:
     """SIGTERM and SIGHUP raise KeyboardInterrupt, so they stop on path like Ctrl-C.
 
-    Warnings of the library (e.g. why a stop could not be planned) go to `err` meanwhile.
     Yields the names of the signals received. Outside the main thread signals cannot be
-    handled; the run goes on without.
+    handled; the run goes on without. (The library's warnings, e.g. why a stop could not be
+    planned, reach stderr through the one log handler of :func:`trajgen.cli.main`.)
     """
     received: list[str] = []
 
@@ -351,11 +350,6 @@ def _signals_stop_like_ctrl_c(err: TextIO) -> Iterator[list[str]]:
 
     handled = [getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name)]
     previous = {}
-    log = logging.getLogger("trajgen")
-    console = logging.StreamHandler(err)
-    console.setLevel(logging.WARNING)
-    console.setFormatter(_Brief())
-    log.addHandler(console)
     try:
         for sig in handled:
             try:
@@ -366,17 +360,6 @@ def _signals_stop_like_ctrl_c(err: TextIO) -> Iterator[list[str]]:
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)
-        log.removeHandler(console)
-
-
-class _Brief(logging.Formatter):
-    """``trajgen: warning: <message>[: <exception>]``, without a traceback."""
-
-    def format(self, record: logging.LogRecord) -> str:
-        text = f"trajgen: warning: {record.getMessage()}"
-        if record.exc_info and record.exc_info[1] is not None:
-            text += f": {type(record.exc_info[1]).__name__}: {record.exc_info[1]}"
-        return text
 
 
 def _plan_run(args: argparse.Namespace, kf: Any, samples: TrajectoryFile | None, hz: float,

@@ -495,7 +495,8 @@ class Streamer:
                 reason = f"fault: {type(exc).__name__}: {exc}"
             else:
                 reason = f"error: {type(exc).__name__}: {exc}"
-            _log.warning("%s: stream ended by %s", driver.name, reason)
+            # info: the exception propagates (its caller reports it; a warning would say it twice)
+            _log.info("%s: stream ended by %s", driver.name, reason)
             self._restore_switch_interval()
             self._safe_stop()
             self._report = self._make_report(reason, stats, cursor, lead, t0, sent_at, False)
@@ -579,7 +580,7 @@ class Streamer:
             elif not traj.closed and join >= m:
                 raise LimitError("the run-up would end past the end of the trajectory")
         except (ValueError, LimitError) as exc:
-            _log.warning(
+            _log.info(  # the reason is the report's stop_reason ("held: ..."), which the CLI shows
                 "%s: cannot resume along the path from the %s sample %d (%s); the stream "
                 "ends where the device holds",
                 name,

@@ -293,16 +293,40 @@ def _add_verbosity(p: argparse.ArgumentParser, default: Any) -> None:
 
 
 def _log_handler(args: argparse.Namespace, stream: TextIO) -> logging.Handler:
-    """Show the library's log records (logger ``trajgen`` and below) on `stream`."""
+    """Show the library's log records (logger ``trajgen`` and below) on `stream`.
+
+    The one place the command line shows them, for every command and phase (a second handler
+    would print each warning twice).
+    """
     verbose = int(getattr(args, "verbose", 0)) - int(getattr(args, "quiet", 0))
     level = {-1: logging.ERROR, 0: logging.WARNING, 1: logging.INFO}.get(
         max(-1, min(verbose, 2)), logging.DEBUG)
     handler = logging.StreamHandler(stream)
     handler.setLevel(level)
-    detail = "%(name)s: " if level <= logging.INFO else ""
-    handler.setFormatter(logging.Formatter(f"trajgen: %(levelname)s: {detail}%(message)s"))
+    handler.setFormatter(_Brief(names=level <= logging.INFO,
+                                tracebacks=bool(getattr(args, "debug", False))))
     logging.getLogger("trajgen").addHandler(handler)
     return handler
+
+
+class _Brief(logging.Formatter):
+    """``trajgen: warning: <message>[: <Type>: <exception>]``, in the style of the CLI's own
+    ``trajgen: error: ...`` lines: the level in lower case, the logger's name only with -v,
+    an exception's traceback only with --debug."""
+
+    def __init__(self, *, names: bool, tracebacks: bool) -> None:
+        super().__init__()
+        self._names = names
+        self._tracebacks = tracebacks
+
+    def format(self, record: logging.LogRecord) -> str:
+        name = f"{record.name}: " if self._names else ""
+        text = f"trajgen: {record.levelname.lower()}: {name}{record.getMessage()}"
+        if record.exc_info and record.exc_info[1] is not None:
+            if self._tracebacks:
+                return text + "\n" + self.formatException(record.exc_info)
+            text += f": {type(record.exc_info[1]).__name__}: {record.exc_info[1]}"
+        return text
 
 
 def _version() -> str:

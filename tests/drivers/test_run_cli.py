@@ -181,3 +181,46 @@ def test_plan_samples_follows_the_file_path() -> None:
     new = again.trajectory.quat_xyzw
     gap = [float(np.min(quat.relative_angle(fine, q))) for q in new]
     assert max(gap) < 2e-4
+
+
+@pytest.mark.parametrize("check_only", [False, True])
+def test_a_library_warning_during_a_run_is_shown_once(
+        monkeypatch: pytest.MonkeyPatch, check_only: bool) -> None:
+    """The streamer's warning (here: no stop on path after the last loop) reaches stderr once,
+    in the CLI's own style, from the pre-flight of a run and of --check-only alike."""
+    from trajgen.errors import LimitError
+    from trajgen.trajectory import Trajectory
+
+    def no_room(self: Trajectory, index: int, limits: Limits) -> Trajectory:
+        raise LimitError("no room to brake (test)")
+
+    monkeypatch.setattr(Trajectory, "stop_from", no_room)
+    _, _, err = run("run", str(ARM), "--driver", "sim-arm", "--fast",
+                    *(["--check-only"] if check_only else []))
+    lines = [line for line in err.splitlines() if "no room to brake" in line]
+    assert lines == ["trajgen: warning: sim-arm: cannot plan the stop on the path after the "
+                     "last loop (no room to brake (test)); the device's own stop will end the "
+                     "stream"], err
+    assert "WARNING" not in err
+
+
+def test_a_device_fault_mid_stream_is_reported_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fault ends the run with one ``trajgen: failed:`` line, not also a warning that
+    repeats it (the streamer re-raises what it logs)."""
+    from trajgen.drivers.errors import DeviceFault
+    from trajgen.sim.dynamixel.driver import SimPanTiltDriver
+
+    send = SimPanTiltDriver.send
+    sent = [0]
+
+    def failing(self: SimPanTiltDriver, sample: Sample) -> None:
+        sent[0] += 1
+        if sent[0] == 60:
+            raise DeviceFault("servo 2: overload (test)", device="dynamixel", code="overload")
+        send(self, sample)
+
+    monkeypatch.setattr(SimPanTiltDriver, "send", failing)
+    code, _, err = run("run", str(HEAD), "--driver", "sim-pan-tilt", "--fast")
+    assert code == 1
+    assert [line for line in err.splitlines() if "overload (test)" in line] == [
+        "trajgen: failed: servo 2: overload (test) (device dynamixel, code 'overload')"], err

@@ -90,11 +90,11 @@ def test_log_records_of_the_library_reach_stderr(tmp_path: Path,
     monkeypatch.setattr(cli, "cmd_plan", probe)
     argv = ["plan", str(ARM), "-o", str(tmp_path / "x.csv")]
     _, _, err = run(*argv)
-    assert "trajgen: WARNING: the device is slow" in err and "connected" not in err
+    assert "trajgen: warning: the device is slow" in err and "connected" not in err
     _, _, err = run(*argv, "-q")
     assert err == ""
     _, _, err = run("-v", *argv)
-    assert "INFO: trajgen.cli_probe: connected" in err
+    assert "trajgen: info: trajgen.cli_probe: connected" in err
     assert not [h for h in logging.getLogger("trajgen").handlers
                 if not isinstance(h, logging.NullHandler)]
 
