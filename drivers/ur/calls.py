@@ -36,7 +36,18 @@ from trajgen.drivers.errors import ConnectionLost, DeviceFault
 
 from trajgen.process_exit import request_hard_exit
 
-__all__ = ["CALL_TIMEOUTS", "EXTENSION", "PORTS", "DeadlineCaller", "detect_frequency", "probe"]
+__all__ = [
+    "CALL_TIMEOUTS",
+    "EXTENSION",
+    "PORTS",
+    "DeadlineCaller",
+    "LinkWatch",
+    "NotSent",
+    "data_flows",
+    "detect_frequency",
+    "probe",
+    "unless_gone",
+]
 
 #: Deadlines (s) of the client calls (:mod:`trajgen.drivers.ur.calls`). A real-time command
 #: (servoL) returns in microseconds; a query waits a few controller cycles for the script's
@@ -206,6 +217,95 @@ class DeadlineCaller:
             # no reference from this frame: a client object is released here, when its last
             # call is over, never by the garbage collector in another thread meanwhile
             job = None
+
+
+class NotSent:
+    """What :func:`unless_gone` returns instead of making the call: why the link is gone."""
+
+    __slots__ = ("reason",)
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+
+
+def data_flows(receive: Any, frequency: float, within: float) -> bool:
+    """Spin at most `within` s until the `receive` interface has ~2 more data packages (its
+    timestamp 1.5 controller periods on); False if it does not, or it is disconnected."""
+    stamp = float(receive.getTimestamp())
+    end = time.monotonic() + within
+    while float(receive.getTimestamp()) < stamp + 1.5 / frequency:
+        if time.monotonic() > end or not receive.isConnected():
+            return False
+    return True
+
+
+class LinkWatch:
+    """An idle TCP connection of our own to the controller's RTDE port: it ends when the
+    controller's do (the controller's process ended, its host rebooted) and, holding no data,
+    shows that end at once, where ``ur_rtde`` notices a closed connection only ~2 ms later
+    (its receive thread reads again after 20 empty polls) or when a command writes to it.
+
+    Parameters
+    ----------
+    host : str
+    timeout : float
+        Seconds to connect.
+
+    Raises
+    ------
+    ConnectionLost
+        The port cannot be reached.
+    """
+
+    def __init__(self, host: str, timeout: float) -> None:
+        try:
+            self._sock: socket.socket | None = socket.create_connection((host, PORTS[1]), timeout)
+        except OSError as exc:
+            raise ConnectionLost(f"ur: cannot reach {host}:{PORTS[1]} ({exc})") from exc
+        self._sock.setblocking(False)
+
+    def ended(self) -> bool:
+        """Whether the controller closed or reset the connection (one non-blocking peek)."""
+        if self._sock is None:
+            return False
+        try:
+            return self._sock.recv(1, socket.MSG_PEEK) == b""
+        except BlockingIOError:
+            return False  # open, nothing to read: the controller is there
+        except OSError:
+            return True  # reset
+
+    def close(self) -> None:
+        """Close the connection (and watch no more)."""
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+
+def unless_gone(
+    receive: Any, control: Any, watch: LinkWatch | None, frequency: float, host: str,
+    fn: Callable[..., _T], *args: Any,
+) -> _T | NotSent:
+    """``fn(*args)``, unless the controller at `host` is gone: then nothing is called.
+
+    Gone: the `watch` connection ended and the `receive` interface's data stream has stopped
+    (a controller that closed only the idle connection goes on, watched no more), or the
+    `receive` or the `control` interface of ``ur_rtde`` says its connection is lost.
+
+    Made as one job on the :class:`DeadlineCaller` thread, so that nothing runs between the
+    check and the command. ur_rtde 1.6.5 can crash the process (SIGSEGV, a NULL socket read in
+    ``RTDE::isDataAvailable``) when a command is what finds the connection closed: its error
+    handling then disconnects the socket that the client's own receive thread is reading. A
+    command must never be the first to touch a link that is gone.
+    """
+    if watch is not None and watch.ended():
+        if not data_flows(receive, frequency, 0.05):
+            return NotSent(f"{host} closed the connection (no RTDE data since)")
+        watch.close()  # the controller is there: it closed the idle connection alone
+    for name, client in (("receive", receive), ("control", control)):
+        if not client.isConnected():
+            return NotSent(f"the RTDE {name} interface lost the connection to {host}")
+    return fn(*args)
 
 
 def probe(host: str, ports: Sequence[int], timeout: float, label: str) -> None:

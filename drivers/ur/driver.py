@@ -68,7 +68,16 @@ from trajgen.drivers.errors import (
     PlanRefused,
     ProtectiveStop,
 )
-from trajgen.drivers.ur.calls import CALL_TIMEOUTS, DeadlineCaller, detect_frequency, probe
+from trajgen.drivers.ur.calls import (
+    CALL_TIMEOUTS,
+    DeadlineCaller,
+    LinkWatch,
+    NotSent,
+    data_flows,
+    detect_frequency,
+    probe,
+    unless_gone,
+)
 from trajgen.drivers.ur.calls import PORTS as _PORTS
 from trajgen.drivers.ur.clock import URClock
 from trajgen.drivers.ur.kinematics import URModel
@@ -236,6 +245,7 @@ class URDriver(Driver):
         self._safety_checks = int(safety_checks)
         self._control: Any = None
         self._receive: Any = None
+        self._watch: LinkWatch | None = None  # shows at once a controller gone (calls.py)
         # the control and the receive interface are each used from one worker thread, every
         # call under a deadline (CALL_TIMEOUTS); the receive getters read the client's latest
         # data package under its mutex and are called directly
@@ -324,6 +334,7 @@ class URDriver(Driver):
                 "RTDEControlInterface()", rtde_control.RTDEControlInterface, self._host,
                 self._frequency, timeout=_CONSTRUCT_TIMEOUT,
             )
+            self._watch = LinkWatch(self._host, CALL_TIMEOUTS["connect"])
         except (RuntimeError, ConnectionLost) as exc:
             self.close()
             raise ConnectionLost(f"ur: cannot connect to {self._host}: {exc}") from exc
@@ -410,6 +421,7 @@ class URDriver(Driver):
                 self._lookahead,
                 self._gain,
                 timeout="realtime",
+                command=True,
             )
         except RuntimeError as exc:
             raise self._latch(ConnectionLost(f"ur: servoL failed: {exc}")) from exc
@@ -455,7 +467,7 @@ class URDriver(Driver):
             _log.warning("ur: stop(): %s; the robot is held by its controller", exc)
             return
         try:
-            ok = self._call("servoStop", self._stop_deceleration, timeout="stop")
+            ok = self._call("servoStop", self._stop_deceleration, timeout="stop", command=True)
         except RuntimeError as exc:
             raise self._latch(ConnectionLost(f"ur: servoStop failed: {exc}")) from exc
         if not ok:
@@ -465,6 +477,8 @@ class URDriver(Driver):
         """``stopScript`` (unless the link is lost or the script not running), then disconnect."""
         control, receive = self._control, self._receive
         self._control = self._receive = None
+        if self._watch is not None:
+            self._watch.close()
         calls, rx_calls = self._calls, self._rx_calls
         if control is not None and not calls.broken:
             query = CALL_TIMEOUTS["query"]
@@ -530,13 +544,7 @@ class URDriver(Driver):
         The control interface's state can be a cycle or two newer than the receive
         interface's; this is the one place the driver waits. Returns False on timeout.
         """
-        receive = self._receive
-        stamp = float(receive.getTimestamp())
-        end = time.monotonic() + _CATCH_UP
-        while float(receive.getTimestamp()) < stamp + 1.5 / self._frequency:
-            if time.monotonic() > end or not receive.isConnected():
-                return False
-        return True
+        return data_flows(self._receive, self._frequency, _CATCH_UP)
 
     def _check_state(self, *, caught_up: bool = False) -> None:
         receive = self._receive
@@ -607,23 +615,31 @@ class URDriver(Driver):
             raise self._latch(exc) from None
         raise self._latch(DeviceFault(f"ur: {call}() returned False", device="ur", code=call))
 
-    def _call(self, name: str, *args: Any, timeout: str = "query") -> Any:
-        """``control.<name>(*args)`` on the worker thread within ``CALL_TIMEOUTS[timeout]``.
+    def _call(self, name: str, *args: Any, timeout: str = "query", command: bool = False) -> Any:
+        """``control.<name>(*args)`` on the worker thread within ``CALL_TIMEOUTS[timeout]``; a
+        `command` (what writes: servoL, servoStop) only while neither interface says the link
+        is lost, checked just before it on that thread (:func:`.calls.unless_gone`).
 
         Raises
         ------
         ConnectionLost
-            The call missed its deadline, or an earlier one did (latched, the link is lost).
+            The call missed its deadline, or an earlier one did (latched, the link is lost),
+            or a command was not sent over a lost link.
         RuntimeError
             Raised by the client.
         """
+        fn = getattr(self._control, name)
+        if command:
+            fn, args = unless_gone, (self._receive, self._control, self._watch,
+                                     self._frequency, self._host, fn, *args)
         try:
-            return self._calls.call(
-                name, getattr(self._control, name), *args, timeout=CALL_TIMEOUTS[timeout],
-                alive=self._alive,
-            )
+            result = self._calls.call(name, fn, *args, timeout=CALL_TIMEOUTS[timeout],
+                                      alive=self._alive)
         except ConnectionLost as exc:
             raise self._latch(exc) from None
+        if isinstance(result, NotSent):
+            raise self._latch(ConnectionLost(f"ur: {name} not sent: {result.reason}"))
+        return result
 
     def _alive(self) -> bool:
         """Whether the controller's data stream still flows (a slow call is not a lost link)."""
