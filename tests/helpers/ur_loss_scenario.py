@@ -7,7 +7,8 @@ reach the next test's controller at the same address, and race the interpreter's
 the ``trajgen`` command, the scenario ends with ``os._exit`` (:mod:`trajgen.process_exit`).
 
 PHASE: ``connect``, ``pre-flight``, ``lead-in``, ``loop``, ``stop``, ``query`` (the pre-flight
-query alone), ``ctrl-c`` (SIGINT while that query blocks). HOW: ``kill`` (the
+query alone), ``ctrl-c`` (SIGINT while that query blocks), ``send`` (one ``send`` once the
+controller's process has ended, before ``ur_rtde`` may have noticed). HOW: ``kill`` (the
 controller's process is killed: every connection is reset) or ``drop`` (a partition: the
 sockets stay open and nothing more arrives). Prints one JSON line: the error type, its
 message, the seconds from the loss to the end of the run (``close()`` included) and the phases
@@ -77,13 +78,17 @@ def main(phase: str, how: str, host: str) -> dict[str, object]:
         if phase == "connect":
             lose()
         driver.connect()
-        if phase in ("pre-flight", "query", "ctrl-c"):
+        if phase in ("pre-flight", "query", "ctrl-c", "send"):
             lose()
         if phase == "ctrl-c":
             main_thread = threading.main_thread().ident
             assert main_thread is not None
             threading.Timer(0.3, signal.pthread_kill, (main_thread, signal.SIGINT)).start()
-        if phase in ("query", "ctrl-c"):
+        if phase == "send":
+            assert sim._process is not None
+            sim._process.wait(5.0)  # gone: every connection of the controller is closed
+            driver.send(next(iter(traj)))
+        elif phase in ("query", "ctrl-c"):
             driver.check_plan(traj)
         else:
             Streamer(

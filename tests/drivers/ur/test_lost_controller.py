@@ -73,3 +73,14 @@ def test_ctrl_c_during_a_blocked_call_ends_the_run() -> None:
     assert isinstance(result["after_error"], float) and result["after_error"] < BOUND, result
     assert isinstance(result["elapsed"], float) and result["elapsed"] < 0.3 + BOUND, result
     assert result["connected"] is False
+
+
+def test_no_servo_command_is_sent_to_a_controller_that_is_gone() -> None:
+    """ur_rtde 1.6.5 can segfault when servoL is what finds the controller's connection closed
+    (its error path disconnects the socket its receive thread reads): the driver finds the end
+    first, on a connection of its own, and sends nothing."""
+    result = scenario("send", "kill")
+    assert result["error"] == "ConnectionLost", result
+    assert "servoL not sent" in str(result["message"]), result
+    assert "closed the connection" in str(result["message"]), result
+    assert isinstance(result["elapsed"], float) and result["elapsed"] < BOUND, result
