@@ -43,7 +43,8 @@ and is abandoned (nothing more is asked of that client). With the data-staleness
 stop) ends the run within about 2 s, and Ctrl-C interrupts a blocked call at once. The
 receive interface's getters (the latest data package, under the client's mutex) are called
 directly. Connecting first probes the controller's ports with a TCP connect under a deadline:
-the ur_rtde constructors hold the GIL while they wait, so they cannot be abandoned.
+the ur_rtde constructors hold the GIL while they wait, so they cannot be abandoned. A command
+never goes to a controller that is gone (``calls.unless_gone``: ur_rtde can segfault then).
 """
 
 from __future__ import annotations

@@ -37,10 +37,11 @@ def scenario(phase: str, how: str) -> dict[str, object]:
             [sys.executable, str(SCENARIO), phase, how, host],
             capture_output=True, text=True, timeout=120,
         )
-        # ur_rtde 1.6.5 itself segfaults now and then (about 1 scenario in 70 here) in the
-        # thread of a call abandoned while it reconnects to a killed controller (the kernel
-        # log: a NULL read in rtde_control.so); that crash is the client library's, so such a
-        # run is tried once more, and a second crash fails the test
+        # ur_rtde 1.6.5 itself can segfault when servoL is what finds a killed controller's
+        # connection closed (a NULL read in rtde_control.so: 3 of 100 'loop kill' runs
+        # before the driver's link watch, 0 of 100 since, bench/results_ur_loss.md); the
+        # watch can still lose that race by microseconds, and the crash is the client
+        # library's, so such a run is tried once more, and a second crash fails the test
         if proc.returncode >= 0 or attempt == 1:
             break
     assert proc.returncode == 0, proc.stderr[-3000:]
