@@ -148,8 +148,9 @@ class StreamReport:
     lead_in_samples : int
         Lead-in samples sent (a lead-in re-planned after a host pause included).
     lead_in_duration : float
-        Duration of the lead-in as streamed (s): from its first setpoint to its last, the
-        device's holds during host pauses included; 0 when none was sent. It differs from
+        Duration of the lead-in as streamed (s): one period per lead-in setpoint after the
+        first, plus the device's holds during host pauses in the lead-in (a re-planned lead-in
+        included; late ticks are in `late_slip`); 0 when none was sent. It differs from
         `lead_in_planned` after a pause in the lead-in or a stop during it.
     stop_samples : int
         Samples sent on the stop-on-path (deceleration to rest).
