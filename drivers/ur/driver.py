@@ -618,8 +618,8 @@ class URDriver(Driver):
 
     def _call(self, name: str, *args: Any, timeout: str = "query", command: bool = False) -> Any:
         """``control.<name>(*args)`` on the worker thread within ``CALL_TIMEOUTS[timeout]``; a
-        `command` (what writes: servoL, servoStop) only while neither interface says the link
-        is lost, checked just before it on that thread (:func:`.calls.unless_gone`).
+        `command` (what writes: servoL, servoStop) only while the controller is not gone (the
+        link watch, both interfaces), checked just before it on that thread (``unless_gone``).
 
         Raises
         ------
