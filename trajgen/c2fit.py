@@ -37,6 +37,7 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from trajgen import quaternion as quat
+from trajgen.c2system import BlockSystem
 
 __all__ = ["NotConverged", "fit_controls", "unwrap_increments"]
 
@@ -88,54 +89,9 @@ def unwrap_increments(d: FloatArray, ref: FloatArray) -> FloatArray:
     return out
 
 
-class _Problem:
-    """Knot residuals and increment consistency for one set of keys and knots.
-
-    Unknowns: the free controls ``c`` (body-frame rotations) and every
-    increment ``v`` (free vectors). Equations: the knot residuals ``r_k`` and
-    the consistency ``g_k = 2 log(exp(v_k)^-1 c_k^-1 c_{k+1})``. Equation pair
-    ``k`` involves unknowns ``k - 1, k, k + 1`` only (block tridiagonal, cyclic
-    for loops). Near a full-turn increment ``d exp(v)`` loses rank, but ``g``
-    still depends on ``c_{k+1}`` with unit gain, so the joint system stays
-    regular there.
-    """
-
-    def __init__(self, target: FloatArray, beta: FloatArray, closed: bool) -> None:
-        n = len(target)
-        self.n = n
-        self.m = n if closed else n - 1  # number of increments
-        self.closed = closed
-        self.target = target
-        # rows: the knots whose residual is solved (= the free controls)
-        self.rows: IntArray = np.arange(n) if closed else np.arange(1, n - 1)
-        k = self.rows
-        self.prev: IntArray = (k - 1) % n
-        self.cur: IntArray = k % self.m
-        self.b1 = beta[k, 0][:, None]
-        self.b2 = beta[k, 1][:, None]
-        self.key_rows = target[k]
-        self.inc = np.arange(self.m)
-        self.inc_next: IntArray = (self.inc + 1) % n
-
-    def increments(self, c: FloatArray, ref: FloatArray) -> FloatArray:
-        """Increments ``v`` (M, 3) consistent with the controls ``c``, nearest ``ref``."""
-        return unwrap_increments(quat.mul(quat.conj(c[self.inc]), c[self.inc_next]), ref)
-
-    def equations(self, c: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Knot residuals (R, 3) and increment consistency (M, 3), rotation vectors."""
-        q = quat.mul(
-            c[self.prev],
-            quat.mul(quat.exp(self.b1 * v[self.prev]), quat.exp(self.b2 * v[self.cur])),
-        )
-        r: FloatArray = 2.0 * quat.log(quat.mul(quat.conj(q), self.key_rows))
-        d = quat.mul(quat.conj(quat.mul(c[self.inc], quat.exp(v))), c[self.inc_next])
-        g: FloatArray = 2.0 * quat.log(d)
-        return r, g
-
-
-def _initial(problem: _Problem, beta: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Controls and increments of the linear (single-axis exact) problem."""
-    target, n, m, closed = problem.target, problem.n, problem.m, problem.closed
+def _initial(system: BlockSystem, beta: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Controls (N, 4) and increments (N, 3) of the linear (single-axis exact) problem."""
+    target, n, m, closed = system.target, system.n, system.m, system.closed
     nxt = np.roll(target, -1, axis=0) if closed else target[1:]
     e = quat.log(quat.mul(quat.conj(target[:m]), nxt))  # key increments (m, 3)
     # e_k = (1 - b1_k) v_{k-1} + (b1_{k+1} - b2_k) v_k + b2_{k+1} v_{k+1}; open curves
@@ -158,86 +114,23 @@ def _initial(problem: _Problem, beta: FloatArray) -> tuple[FloatArray, FloatArra
     if not closed:
         delta[[0, -1]] = 0.0
     c = quat.mul(target, quat.exp(-delta))
-    return c, problem.increments(c, v)
+    return c, _increments(system, c, v)
 
 
-def _colour_groups(n: int, closed: bool) -> list[IntArray]:
-    """Indices 0..n-1 split into groups 3 apart (cyclically): no shared equation pair."""
-    idx = np.arange(n)
-    if closed and n < 6:
-        return [np.array([j]) for j in idx]
-    colour = idx % 3
-    if closed and n % 3:
-        tail = idx >= 3 * (n // 3)
-        colour = np.where(tail, 3 + idx - 3 * (n // 3), colour)
-    return [idx[colour == c] for c in np.unique(colour)]
+def _increments(system: BlockSystem, c: FloatArray, ref: FloatArray) -> FloatArray:
+    """Increments (N, 3) consistent with the controls ``c``, nearest ``ref`` (M, 3)."""
+    m = system.m
+    out = np.zeros((system.n, 3))
+    out[:m] = unwrap_increments(quat.mul(quat.conj(c[:m]), c[system.next[:m]]), ref)
+    return out
 
 
-def _jacobian(
-    problem: _Problem,
-    c: FloatArray,
-    v: FloatArray,
-    base: tuple[FloatArray, FloatArray],
-    groups: list[IntArray],
-) -> sp.csc_matrix:
-    """Sparse Jacobian of (r, g) w.r.t. (control rotations, increments), shape (6N, 6N).
-
-    Interleaved so that it is banded: unknown ``6j..6j+2`` is control j's body
-    rotation, ``6j+3..6j+5`` increment j; equation ``6k..6k+2`` is the knot
-    residual k, ``6k+3..6k+5`` the consistency k. Slots an open curve does not
-    have (end controls and knots, the last increment) are identity rows.
-    """
-    n, m, closed = problem.n, problem.m, problem.closed
-    h = 1e-7
-    ri: list[IntArray] = []
-    ci: list[IntArray] = []
-    vals: list[FloatArray] = []
-    all_rows = closed and n < 6
-    three = np.arange(3)
-    r_rows = problem.rows
-
-    def add(group: IntArray, col0: IntArray, diff_r: FloatArray, diff_g: FloatArray) -> None:
-        if all_rows:
-            idx = np.broadcast_to(np.arange(n)[None, :], (len(group), n))
-        else:
-            idx = group[:, None] + np.array([-1, 0, 1])[None, :]
-            if closed:
-                idx = idx % n
-        cols = np.broadcast_to(col0[:, None], idx.shape)
-        lo = 0 if closed else 1
-        for diff, first, stop, off in ((diff_r, lo, lo + len(r_rows), 0), (diff_g, 0, m, 3)):
-            keep = (idx >= first) & (idx < stop)
-            knots = idx[keep]
-            ri.append((6 * knots[:, None] + off + three).reshape(-1))
-            ci.append(np.repeat(cols[keep], 3))
-            vals.append(diff[knots - first].reshape(-1))
-
-    r0, g0 = base
-    free_c = np.zeros(n, dtype=bool)
-    free_c[r_rows] = True
-    for group in groups:
-        gc = group[free_c[group]]
-        gv = group[group < m]
-        for axis in range(3):
-            if len(gc):
-                d = np.zeros((n, 3))
-                d[gc, axis] = h
-                r2, g2 = problem.equations(quat.mul(c, quat.exp(0.5 * d)), v)
-                add(gc, 6 * gc + axis, (r2 - r0) / h, (g2 - g0) / h)
-            if len(gv):
-                dv = np.zeros((m, 3))
-                dv[gv, axis] = h
-                r2, g2 = problem.equations(c, v + dv)
-                add(gv, 6 * gv + 3 + axis, (r2 - r0) / h, (g2 - g0) / h)
-    if not closed:  # identity for the slots an open curve does not have
-        dummy = np.concatenate([three, 6 * (n - 1) + np.arange(6)])
-        ri.append(dummy)
-        ci.append(dummy)
-        vals.append(np.ones(len(dummy)))
-    size = 6 * n
-    return sp.csc_matrix(
-        (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))), shape=(size, size)
+def _norms(eqs: FloatArray) -> FloatArray:
+    """Largest residual angle of each block's two equations, (K, 6) -> (K,)."""
+    out: FloatArray = np.maximum(
+        np.linalg.norm(eqs[:, :3], axis=1), np.linalg.norm(eqs[:, 3:], axis=1)
     )
+    return out
 
 
 def fit_controls(
@@ -275,52 +168,57 @@ def fit_controls(
     NotConverged
         The residual did not reach ``tolerance`` within ``max_iterations``.
     """
-    problem = _Problem(target, beta, closed)
-    c, v = _initial(problem, beta)
-    if len(problem.rows) == 0:
-        return c, v
-    groups = _colour_groups(problem.n, closed)
+    system = BlockSystem(target, beta, closed)
+    m = system.m
+    c, v = _initial(system, beta)
+    if len(system.rows) == 0:
+        return c, v[:m]
     budget = int(max_iterations)
     # The homotopy can meet a fold (a singular Jacobian on its path); then it
     # starts again from the keys themselves with short-arc increments.
     nxt = np.roll(target, -1, axis=0) if closed else target[1:]
-    plain = (target.copy(), quat.log(quat.mul(quat.conj(target[: problem.m]), nxt)))
+    plain_v = np.zeros((system.n, 3))
+    plain_v[:m] = quat.log(quat.mul(quat.conj(target[:m]), nxt))
+    plain = (target.copy(), plain_v)
+    everything = np.arange(system.n)
     failure = NotConverged(float("inf"), 0.0, 0)
     for start in ((c, v), plain):
+        if budget <= 0:
+            break
         try:
-            return _homotopy(problem, groups, start[0], start[1], tolerance, budget)
+            cs, vs = _homotopy(system, everything, start[0], start[1], tolerance, budget)
+            return cs, vs[:m]
         except NotConverged as exc:
             budget = exc.where  # iterations left
             failure = exc if exc.residual < failure.residual else failure
-            if budget <= 0:
-                break
-    ang = np.linalg.norm(v, axis=1)
+    ang = np.linalg.norm(v[:m], axis=1)
     j = int(np.argmax(ang))
     raise NotConverged(failure.residual, 2.0 * float(ang[j]), j)
 
 
 def _homotopy(
-    problem: _Problem,
-    groups: list[IntArray],
+    system: BlockSystem,
+    blocks: IntArray,
     c: FloatArray,
     v: FloatArray,
     tolerance: float,
     budget: int,
 ) -> tuple[FloatArray, FloatArray]:
-    """Newton homotopy from ``(c, v)``: solve ``r(x) = (1 - lam) r(x0)``, lam 0 to 1.
+    """Newton homotopy on ``blocks`` from ``(c, v)``: ``r(x) = (1 - lam) r(x0)``, lam 0 to 1.
 
-    The step in lam is shortened when Newton stalls and lengthened when it
-    succeeds. Raises :class:`NotConverged` with ``where`` = iterations left.
+    The unknowns of other blocks are held fixed. The step in lam is shortened
+    when Newton stalls and lengthened when it succeeds. Raises
+    :class:`NotConverged` with ``where`` = iterations left.
     """
-    r0 = problem.equations(c, v)[0]
+    r0 = system.equations(c, v, blocks)
     lam, dlam = 0.0, 1.0
-    worst = float(np.max(np.linalg.norm(r0, axis=1)))
+    worst = float(np.max(_norms(r0)))
     while budget > 0:
         nxt = min(1.0, lam + dlam)
         final = nxt >= 1.0
         # the last step goes below the tolerance so the built curve meets it too
         tol = 0.25 * tolerance if final else max(1e-6, tolerance)
-        out = _newton(problem, groups, c, v, (1.0 - nxt) * r0, tol, min(budget, _ATTEMPT))
+        out = _newton(system, blocks, c, v, (1.0 - nxt) * r0, tol, min(budget, _ATTEMPT))
         budget -= out[3]
         if out[2] <= tol:
             c, v = out[0], out[1]
@@ -336,61 +234,50 @@ def _homotopy(
 
 
 def _newton(
-    problem: _Problem,
-    groups: list[IntArray],
+    system: BlockSystem,
+    blocks: IntArray,
     c: FloatArray,
     v: FloatArray,
     shift: FloatArray,
     tolerance: float,
     iterations: int,
 ) -> tuple[FloatArray, FloatArray, float, int]:
-    """Newton on ``(r - shift, g) = 0`` with backtracking.
+    """Newton on the equations of ``blocks`` minus ``shift`` (K, 6), with backtracking.
 
     Returns the controls, increments, largest remaining residual (rad) and the
     iterations used.
     """
 
-    def shifted(c: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
-        r, g = problem.equations(c, v)
-        return r - shift, g
+    def shifted(c: FloatArray, v: FloatArray) -> FloatArray:
+        out: FloatArray = system.equations(c, v, blocks) - shift
+        return out
 
-    def size(eqs: tuple[FloatArray, FloatArray]) -> tuple[float, float]:
-        r, g = eqs
-        worst = max(
-            float(np.max(np.linalg.norm(r, axis=1))), float(np.max(np.linalg.norm(g, axis=1)))
-        )
-        return worst, float(np.sum(r * r) + np.sum(g * g))
+    def size(eqs: FloatArray) -> tuple[float, float]:
+        return float(np.max(_norms(eqs))), float(np.sum(eqs * eqs))
 
     eqs = shifted(c, v)
     worst, sumsq = size(eqs)
+    ones = np.ones(len(blocks))
     lu: spla.SuperLU | None = None  # reused while it keeps converging fast (chord steps)
     for used in range(iterations):
         if worst <= tolerance:
             return c, v, worst, used
         fresh = lu is None
         if lu is None:
-            jac = _jacobian(problem, c, v, (eqs[0] + shift, eqs[1]), groups)
+            jac = system.jacobian(c, v, blocks, eqs + shift)
             try:
                 # natural order: the interleaved matrix is banded (plus the
                 # corners of a loop), so the factor stays O(N)
                 lu = spla.splu(jac, permc_spec="NATURAL")
             except RuntimeError:  # exactly singular
                 return c, v, worst, used + 1
-        rhs = np.zeros((problem.n, 6))
-        rhs[problem.rows, :3] = -eqs[0]
-        rhs[: problem.m, 3:] = -eqs[1]
-        step = np.asarray(lu.solve(rhs.reshape(-1)), dtype=np.float64).reshape(problem.n, 6)
-        if not np.all(np.isfinite(step)):
+        delta = np.asarray(lu.solve(-eqs.reshape(-1)), dtype=np.float64).reshape(-1, 6)
+        if not np.all(np.isfinite(delta)):
             return c, v, worst, used + 1
-        dc = np.zeros((problem.n, 3))
-        dc[problem.rows] = step[problem.rows, :3]
-        dv = step[: problem.m, 3:]
         scale = 1.0
         for _halving in range(12):  # backtracking: accept only a smaller residual
-            trial = quat.mul(c, quat.exp(0.5 * scale * dc))
-            trial /= np.linalg.norm(trial, axis=1, keepdims=True)
-            t_v = v + scale * dv
-            t_eqs = shifted(trial, t_v)
+            t_c, t_v = system.step(c, v, blocks, delta, scale * ones)
+            t_eqs = shifted(t_c, t_v)
             t_worst, t_sumsq = size(t_eqs)
             if t_sumsq < sumsq:
                 break
@@ -403,6 +290,5 @@ def _newton(
         fresh = False
         if scale < 1.0 or t_worst > 0.1 * worst:
             lu = None
-        c, v, eqs, worst, sumsq = trial, t_v, t_eqs, t_worst, t_sumsq
+        c, v, eqs, worst, sumsq = t_c, t_v, t_eqs, t_worst, t_sumsq
     return c, v, worst, iterations
-

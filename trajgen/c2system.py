@@ -1,0 +1,228 @@
+"""The block system of the C2 fit (:mod:`trajgen.c2fit`): equations and analytic Jacobian.
+
+Block ``k`` (``k = 0..N-1``) holds six unknowns, the body rotation of control
+``c_k`` (full-angle vector) and the increment ``v_k`` (half-angle vector), and
+six equations, the knot residual ``r_k = Log(q(t_k)^-1 key_k)`` and the
+consistency ``g_k = Log((c_k exp(v_k))^-1 c_{k+1})``, with
+``q(t_k) = c_{k-1} exp(b1_k v_{k-1}) exp(b2_k v_k)``. So ``r_k`` involves blocks
+``k - 1, k`` and ``g_k`` blocks ``k, k + 1``: the Jacobian is block tridiagonal
+(cyclic for loops). Slots an open curve does not have (the end controls are the
+end keys, the end knots are met by construction, there is no last increment)
+are identity rows of zero residual.
+
+The Jacobian is closed form (the derivative of ``exp`` is the right Jacobian
+of SO(3), that of ``Log(exp(a) x)`` the inverse left Jacobian), computed for
+any subset of blocks, so a solve restricted to a few windows of the chain costs
+in proportion to their size. Pure math, no I/O.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from trajgen import quaternion as quat
+
+__all__ = ["BlockSystem"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+
+def _hat(x: FloatArray) -> FloatArray:
+    """Cross-product matrices, (K, 3) -> (K, 3, 3)."""
+    out = np.zeros((len(x), 3, 3))
+    out[:, 0, 1], out[:, 0, 2] = -x[:, 2], x[:, 1]
+    out[:, 1, 0], out[:, 1, 2] = x[:, 2], -x[:, 0]
+    out[:, 2, 0], out[:, 2, 1] = -x[:, 1], x[:, 0]
+    return out
+
+
+def _right_jacobian(phi: FloatArray) -> FloatArray:
+    """``Jr(phi)``: ``Exp(phi + d) = Exp(phi) Exp(Jr d)`` to first order, (K, 3, 3)."""
+    t2 = np.einsum("ij,ij->i", phi, phi)
+    t = np.sqrt(t2)
+    small = t < 1e-4
+    ts = np.where(small, 1.0, t)
+    a = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
+    b = np.where(small, 1.0 / 6.0 - t2 / 120.0, (ts - np.sin(ts)) / ts**3)
+    h = _hat(phi)
+    out: FloatArray = np.eye(3) - a[:, None, None] * h + b[:, None, None] * (h @ h)
+    return out
+
+
+def _left_jacobian_inv(x: FloatArray, sign: float) -> FloatArray:
+    """``Jl^-1(x)`` (sign -1) or ``Jr^-1(x)`` (sign +1), for angles up to pi, (K, 3, 3).
+
+    ``Log(Exp(d) Exp(x)) = x + Jl^-1(x) d`` and ``Log(Exp(x) Exp(d)) = x + Jr^-1(x) d``.
+    """
+    t2 = np.einsum("ij,ij->i", x, x)
+    t = np.sqrt(t2)
+    small = t < 1e-4
+    ts = np.where(small, 1.0, t)
+    coef = np.where(small, 1.0 / 12.0 + t2 / 720.0, 1.0 / ts**2 - 0.5 / (ts * np.tan(0.5 * ts)))
+    h = _hat(x)
+    out: FloatArray = np.eye(3) + (0.5 * sign) * h + coef[:, None, None] * (h @ h)
+    return out
+
+
+def _matrix(q: FloatArray) -> FloatArray:
+    """Rotation matrices of unit quaternions (x, y, z, w), (K, 4) -> (K, 3, 3)."""
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    out = np.empty((len(q), 3, 3))
+    out[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    out[:, 0, 1] = 2 * (x * y - z * w)
+    out[:, 0, 2] = 2 * (x * z + y * w)
+    out[:, 1, 0] = 2 * (x * y + z * w)
+    out[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    out[:, 1, 2] = 2 * (y * z - x * w)
+    out[:, 2, 0] = 2 * (x * z - y * w)
+    out[:, 2, 1] = 2 * (y * z + x * w)
+    out[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return out
+
+
+class BlockSystem:
+    """Knot residuals and increment consistency for one set of keys and knots.
+
+    Parameters
+    ----------
+    target : ndarray, shape (N, 4)
+        Keys, unit quaternions ``(x, y, z, w)``.
+    beta : ndarray, shape (N, 2)
+        ``Bt_1``, ``Bt_2`` at each knot (see :func:`trajgen.c2fit.fit_controls`).
+    closed : bool
+        Closed loop (N increments) or open curve (N - 1 increments, end controls fixed).
+
+    Notes
+    -----
+    States are ``c`` (N, 4) controls and ``v`` (N, 3) increments (an open
+    curve's last row unused and kept zero).
+    """
+
+    def __init__(self, target: FloatArray, beta: FloatArray, closed: bool) -> None:
+        n = len(target)
+        self.n = n
+        self.m = n if closed else n - 1  # number of increments
+        self.closed = closed
+        self.target = target
+        idx = np.arange(n)
+        self.prev: IntArray = (idx - 1) % n
+        self.next: IntArray = (idx + 1) % n
+        #: blocks whose knot residual is an equation (= whose control is free)
+        self.has_r: BoolArray = np.ones(n, dtype=bool)
+        if not closed:
+            self.has_r[[0, -1]] = False
+        #: blocks with an increment (and its consistency equation)
+        self.has_v: BoolArray = idx < self.m
+        self.b1: FloatArray = beta[:, 0].copy()
+        self.b2: FloatArray = beta[:, 1].copy()
+        self.rows: IntArray = idx[self.has_r]
+
+    def equations(self, c: FloatArray, v: FloatArray, blocks: IntArray | None = None) -> FloatArray:
+        """Residuals of the given blocks (all when None), shape (K, 6): ``r_k`` then ``g_k``.
+
+        Slots a block does not have are zero.
+        """
+        k = np.arange(self.n) if blocks is None else blocks
+        out = np.zeros((len(k), 6))
+        kp, kn = self.prev[k], self.next[k]
+        q = quat.mul(
+            c[kp],
+            quat.mul(
+                quat.exp(self.b1[k, None] * v[kp]), quat.exp(self.b2[k, None] * v[k])
+            ),
+        )
+        out[:, :3] = 2.0 * quat.log(quat.mul(quat.conj(q), self.target[k]))
+        d = quat.mul(quat.conj(quat.mul(c[k], quat.exp(v[k]))), c[kn])
+        out[:, 3:] = 2.0 * quat.log(d)
+        out[~self.has_r[k], :3] = 0.0
+        out[~self.has_v[k], 3:] = 0.0
+        return out
+
+    def jacobian(
+        self, c: FloatArray, v: FloatArray, blocks: IntArray, eqs: FloatArray
+    ) -> sp.csc_matrix:
+        """Jacobian of the equations of ``blocks`` w.r.t. the unknowns of ``blocks``.
+
+        Parameters
+        ----------
+        c, v : ndarray, shapes (N, 4), (N, 3)
+            The state.
+        blocks : ndarray of int, shape (K,)
+            Sorted distinct block indices; unknowns of other blocks are held fixed.
+        eqs : ndarray, shape (K, 6)
+            :meth:`equations` of ``blocks`` at this state.
+
+        Returns
+        -------
+        scipy.sparse.csc_matrix, shape (6K, 6K)
+            Row ``6i + s`` is equation slot ``s`` of ``blocks[i]``, column
+            ``6j + s`` unknown slot ``s`` of ``blocks[j]`` (0-2 control rotation,
+            3-5 increment); slots a block does not have are identity.
+        """
+        k = blocks
+        nk = len(k)
+        pos = np.full(self.n, -1, dtype=np.intp)
+        pos[k] = np.arange(nk)
+        kp, kn = self.prev[k], self.next[k]
+        r, g = eqs[:, :3], eqs[:, 3:]
+        a = quat.exp(self.b1[k, None] * v[kp])
+        b = quat.exp(self.b2[k, None] * v[k])
+        jl_r = _left_jacobian_inv(r, -1.0)
+        jl_g = _left_jacobian_inv(g, -1.0)
+        rb_t = _matrix(b).transpose(0, 2, 1)
+        rab_t = _matrix(quat.mul(a, b)).transpose(0, 2, 1)
+        rd_t = _matrix(quat.exp(v[k])).transpose(0, 2, 1)
+        jr1 = _right_jacobian(2.0 * self.b1[k, None] * v[kp])
+        jr2 = _right_jacobian(2.0 * self.b2[k, None] * v[k])
+        jrv = _right_jacobian(2.0 * v[k])
+        # (equation slot offset, unknown block, unknown slot offset, 3x3 blocks, valid)
+        free_c = self.has_r  # a free control <=> its knot residual is an equation
+        terms = [
+            (0, kp, 0, -jl_r @ rab_t, self.has_r[k] & free_c[kp]),
+            (0, kp, 3, -jl_r @ rb_t @ jr1 * (2.0 * self.b1[k, None, None]),
+             self.has_r[k] & self.has_v[kp]),
+            (0, k, 3, -jl_r @ jr2 * (2.0 * self.b2[k, None, None]), self.has_r[k] & self.has_v[k]),
+            (3, k, 0, -jl_g @ rd_t, self.has_v[k] & free_c[k]),
+            (3, k, 3, -2.0 * (jl_g @ jrv), self.has_v[k]),
+            (3, kn, 0, _left_jacobian_inv(g, 1.0), self.has_v[k] & free_c[kn]),
+        ]
+        ri: list[IntArray] = []
+        ci: list[IntArray] = []
+        vals: list[FloatArray] = []
+        three = np.arange(3)
+        for off_r, col_block, off_c, mats, valid in terms:
+            cp = pos[col_block]
+            keep = valid & (cp >= 0)
+            rows = 6 * np.nonzero(keep)[0][:, None] + off_r + three  # (K', 3)
+            cols = 6 * cp[keep][:, None] + off_c + three
+            ri.append(np.repeat(rows, 3, axis=1).reshape(-1))
+            ci.append(np.tile(cols, (1, 3)).reshape(-1))
+            vals.append(mats[keep].reshape(-1))
+        # identity for the slots a block does not have
+        slots = np.stack(
+            [~self.has_r[k], ~self.has_r[k], ~self.has_r[k], ~self.has_v[k], ~self.has_v[k],
+             ~self.has_v[k]], axis=1,
+        )
+        dummy = np.nonzero(slots.reshape(-1))[0]
+        ri.append(dummy)
+        ci.append(dummy)
+        vals.append(np.ones(len(dummy)))
+        size = 6 * nk
+        return sp.csc_matrix(
+            (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))), shape=(size, size)
+        )
+
+    def step(
+        self, c: FloatArray, v: FloatArray, blocks: IntArray, delta: FloatArray, scale: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """The state moved by ``scale * delta`` (K, 6) on ``blocks``, others unchanged."""
+        c2, v2 = c.copy(), v.copy()
+        d = scale[:, None] * delta
+        moved = quat.mul(c[blocks], quat.exp(0.5 * d[:, :3]))
+        c2[blocks] = moved / np.linalg.norm(moved, axis=1, keepdims=True)
+        v2[blocks] = v[blocks] + d[:, 3:]
+        return c2, v2
