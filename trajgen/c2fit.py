@@ -37,7 +37,7 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from trajgen import quaternion as quat
-from trajgen.c2system import BlockSystem
+from trajgen.c2system import BandedFactor, BlockSystem
 
 __all__ = ["NotConverged", "fit_controls", "unwrap_increments"]
 
@@ -46,6 +46,10 @@ IntArray = NDArray[np.intp]
 
 #: Newton iterations per homotopy step before the step in lambda is shortened.
 _ATTEMPT = 12
+#: Smallest step in lambda of a first try from a start (a fold is likely below it).
+_GIVE_UP = 1e-2
+#: Newton iterations after which a residual not yet halved ends the attempt.
+_PATIENCE = 3
 
 
 class NotConverged(ValueError):
@@ -182,11 +186,16 @@ def fit_controls(
     plain = (target.copy(), plain_v)
     everything = np.arange(system.n)
     failure = NotConverged(float("inf"), 0.0, 0)
-    for start in ((c, v), plain):
+    # Newton straight from the linear guess (smooth keys), else homotopies. A
+    # fold shows as lambda's step shrinking: give up on a start early at first
+    # (the other often has none), patiently only if both meet one. On random
+    # keys the plain start meets fewer folds.
+    tries = [((c, v), 1.0), (plain, _GIVE_UP), ((c, v), _GIVE_UP), (plain, 1e-4), ((c, v), 1e-4)]
+    for start, least in tries:
         if budget <= 0:
             break
         try:
-            cs, vs = _homotopy(system, everything, start[0], start[1], tolerance, budget)
+            cs, vs = _homotopy(system, everything, start[0], start[1], tolerance, budget, least)
             return cs, vs[:m]
         except NotConverged as exc:
             budget = exc.where  # iterations left
@@ -203,6 +212,7 @@ def _homotopy(
     v: FloatArray,
     tolerance: float,
     budget: int,
+    least: float = 1e-4,
 ) -> tuple[FloatArray, FloatArray]:
     """Newton homotopy on ``blocks`` from ``(c, v)``: ``r(x) = (1 - lam) r(x0)``, lam 0 to 1.
 
@@ -228,7 +238,7 @@ def _homotopy(
         else:
             worst = out[2]
             dlam *= 0.25
-            if dlam < 1e-4:
+            if dlam < least or least >= 1.0:
                 break
     raise NotConverged(worst, 0.0, budget)
 
@@ -258,17 +268,17 @@ def _newton(
     eqs = shifted(c, v)
     worst, sumsq = size(eqs)
     ones = np.ones(len(blocks))
-    lu: spla.SuperLU | None = None  # reused while it keeps converging fast (chord steps)
+    lu: spla.SuperLU | BandedFactor | None = None  # reused while it converges fast (chord)
+    first = worst
     for used in range(iterations):
         if worst <= tolerance:
             return c, v, worst, used
+        if used >= _PATIENCE and worst > 0.5 * first:
+            return c, v, worst, used  # not converging: shorter steps in lambda will do better
         fresh = lu is None
         if lu is None:
-            jac = system.jacobian(c, v, blocks, eqs + shift)
             try:
-                # natural order: the interleaved matrix is banded (plus the
-                # corners of a loop), so the factor stays O(N)
-                lu = spla.splu(jac, permc_spec="NATURAL")
+                lu = _factor(system, blocks, c, v, eqs + shift)
             except RuntimeError:  # exactly singular
                 return c, v, worst, used + 1
         delta = np.asarray(lu.solve(-eqs.reshape(-1)), dtype=np.float64).reshape(-1, 6)
@@ -292,3 +302,16 @@ def _newton(
             lu = None
         c, v, eqs, worst, sumsq = t_c, t_v, t_eqs, t_worst, t_sumsq
     return c, v, worst, iterations
+
+
+def _factor(
+    system: BlockSystem, blocks: IntArray, c: FloatArray, v: FloatArray, eqs: FloatArray
+) -> spla.SuperLU | BandedFactor:
+    """LU factor of the Jacobian on ``blocks``: banded LAPACK for the whole chain, else SuperLU.
+
+    Both are O(N): the interleaved matrix is banded (plus the corners of a
+    loop, which the banded factor folds in and SuperLU's natural order keeps).
+    """
+    if len(blocks) == system.n and system.n >= 8:
+        return system.factor(c, v, eqs)
+    return spla.splu(system.jacobian(c, v, blocks, eqs), permc_spec="NATURAL")

@@ -21,22 +21,32 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 from trajgen import quaternion as quat
 
-__all__ = ["BlockSystem"]
+__all__ = ["BandedFactor", "BlockSystem"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
 
 
-def _hat(x: FloatArray) -> FloatArray:
-    """Cross-product matrices, (K, 3) -> (K, 3, 3)."""
-    out = np.zeros((len(x), 3, 3))
-    out[:, 0, 1], out[:, 0, 2] = -x[:, 2], x[:, 1]
-    out[:, 1, 0], out[:, 1, 2] = x[:, 2], -x[:, 0]
-    out[:, 2, 0], out[:, 2, 1] = -x[:, 1], x[:, 0]
+def _so3(x: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """``I + a hat(x) + b hat(x)^2`` for (K, 3) ``x`` and (K,) ``a``, ``b``: (K, 3, 3)."""
+    t2 = np.einsum("ij,ij->i", x, x)
+    out = x[:, :, None] * (b[:, None] * x)[:, None, :]  # b x x^T
+    diag = 1.0 - b * t2  # hat(x)^2 = x x^T - |x|^2 I
+    out[:, 0, 0] += diag
+    out[:, 1, 1] += diag
+    out[:, 2, 2] += diag
+    ax = a[:, None] * x
+    out[:, 0, 1] -= ax[:, 2]
+    out[:, 0, 2] += ax[:, 1]
+    out[:, 1, 0] += ax[:, 2]
+    out[:, 1, 2] -= ax[:, 0]
+    out[:, 2, 0] -= ax[:, 1]
+    out[:, 2, 1] += ax[:, 0]
     return out
 
 
@@ -48,9 +58,7 @@ def _right_jacobian(phi: FloatArray) -> FloatArray:
     ts = np.where(small, 1.0, t)
     a = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
     b = np.where(small, 1.0 / 6.0 - t2 / 120.0, (ts - np.sin(ts)) / ts**3)
-    h = _hat(phi)
-    out: FloatArray = np.eye(3) - a[:, None, None] * h + b[:, None, None] * (h @ h)
-    return out
+    return _so3(phi, -a, b)
 
 
 def _left_jacobian_inv(x: FloatArray, sign: float) -> FloatArray:
@@ -63,9 +71,7 @@ def _left_jacobian_inv(x: FloatArray, sign: float) -> FloatArray:
     small = t < 1e-4
     ts = np.where(small, 1.0, t)
     coef = np.where(small, 1.0 / 12.0 + t2 / 720.0, 1.0 / ts**2 - 0.5 / (ts * np.tan(0.5 * ts)))
-    h = _hat(x)
-    out: FloatArray = np.eye(3) + (0.5 * sign) * h + coef[:, None, None] * (h @ h)
-    return out
+    return _so3(x, np.full(len(x), 0.5 * sign), coef)
 
 
 def _matrix(q: FloatArray) -> FloatArray:
@@ -120,6 +126,7 @@ class BlockSystem:
         self.b1: FloatArray = beta[:, 0].copy()
         self.b2: FloatArray = beta[:, 1].copy()
         self.rows: IntArray = idx[self.has_r]
+        self._layout: _BandLayout | None = None
 
     def equations(self, c: FloatArray, v: FloatArray, blocks: IntArray | None = None) -> FloatArray:
         """Residuals of the given blocks (all when None), shape (K, 6): ``r_k`` then ``g_k``.
@@ -141,6 +148,58 @@ class BlockSystem:
         out[~self.has_r[k], :3] = 0.0
         out[~self.has_v[k], 3:] = 0.0
         return out
+
+    def _terms(
+        self, c: FloatArray, v: FloatArray, k: IntArray, eqs: FloatArray
+    ) -> list[tuple[int, IntArray, int, FloatArray, BoolArray]]:
+        """The Jacobian's 3x3 blocks of the equations of blocks ``k``.
+
+        Each entry: (equation slot offset, unknown block (K,), unknown slot
+        offset, matrices (K, 3, 3), valid (K,)).
+        """
+        kp, kn = self.prev[k], self.next[k]
+        r, g = eqs[:, :3], eqs[:, 3:]
+        a = quat.exp(self.b1[k, None] * v[kp])
+        b = quat.exp(self.b2[k, None] * v[k])
+        jl_r = _left_jacobian_inv(r, -1.0)
+        jl_g = _left_jacobian_inv(g, -1.0)
+        rb_t = _matrix(b).transpose(0, 2, 1)
+        rab_t = _matrix(quat.mul(a, b)).transpose(0, 2, 1)
+        rd_t = _matrix(quat.exp(v[k])).transpose(0, 2, 1)
+        jr1 = _right_jacobian(2.0 * self.b1[k, None] * v[kp])
+        jr2 = _right_jacobian(2.0 * self.b2[k, None] * v[k])
+        jrv = _right_jacobian(2.0 * v[k])
+        free_c = self.has_r  # a free control <=> its knot residual is an equation
+        return [
+            (0, kp, 0, -jl_r @ rab_t, self.has_r[k] & free_c[kp]),
+            (0, kp, 3, -jl_r @ rb_t @ jr1 * (2.0 * self.b1[k, None, None]),
+             self.has_r[k] & self.has_v[kp]),
+            (0, k, 3, -jl_r @ jr2 * (2.0 * self.b2[k, None, None]), self.has_r[k] & self.has_v[k]),
+            (3, k, 0, -jl_g @ rd_t, self.has_v[k] & free_c[k]),
+            (3, k, 3, -2.0 * (jl_g @ jrv), self.has_v[k]),
+            (3, kn, 0, _left_jacobian_inv(g, 1.0), self.has_v[k] & free_c[kn]),
+        ]
+
+    def factor(self, c: FloatArray, v: FloatArray, eqs: FloatArray) -> BandedFactor:
+        """Banded LU factor of the whole chain's Jacobian (:meth:`jacobian` of all blocks).
+
+        Parameters
+        ----------
+        c, v : ndarray, shapes (N, 4), (N, 3)
+            The state.
+        eqs : ndarray, shape (N, 6)
+            :meth:`equations` at this state.
+
+        Raises
+        ------
+        RuntimeError
+            The Jacobian is exactly singular.
+        """
+        k = np.arange(self.n)
+        terms = self._terms(c, v, k, eqs)
+        if self._layout is None:
+            self._layout = _BandLayout(self, terms)
+        return BandedFactor(self._layout, terms)
 
     def jacobian(
         self, c: FloatArray, v: FloatArray, blocks: IntArray, eqs: FloatArray
@@ -167,29 +226,7 @@ class BlockSystem:
         nk = len(k)
         pos = np.full(self.n, -1, dtype=np.intp)
         pos[k] = np.arange(nk)
-        kp, kn = self.prev[k], self.next[k]
-        r, g = eqs[:, :3], eqs[:, 3:]
-        a = quat.exp(self.b1[k, None] * v[kp])
-        b = quat.exp(self.b2[k, None] * v[k])
-        jl_r = _left_jacobian_inv(r, -1.0)
-        jl_g = _left_jacobian_inv(g, -1.0)
-        rb_t = _matrix(b).transpose(0, 2, 1)
-        rab_t = _matrix(quat.mul(a, b)).transpose(0, 2, 1)
-        rd_t = _matrix(quat.exp(v[k])).transpose(0, 2, 1)
-        jr1 = _right_jacobian(2.0 * self.b1[k, None] * v[kp])
-        jr2 = _right_jacobian(2.0 * self.b2[k, None] * v[k])
-        jrv = _right_jacobian(2.0 * v[k])
-        # (equation slot offset, unknown block, unknown slot offset, 3x3 blocks, valid)
-        free_c = self.has_r  # a free control <=> its knot residual is an equation
-        terms = [
-            (0, kp, 0, -jl_r @ rab_t, self.has_r[k] & free_c[kp]),
-            (0, kp, 3, -jl_r @ rb_t @ jr1 * (2.0 * self.b1[k, None, None]),
-             self.has_r[k] & self.has_v[kp]),
-            (0, k, 3, -jl_r @ jr2 * (2.0 * self.b2[k, None, None]), self.has_r[k] & self.has_v[k]),
-            (3, k, 0, -jl_g @ rd_t, self.has_v[k] & free_c[k]),
-            (3, k, 3, -2.0 * (jl_g @ jrv), self.has_v[k]),
-            (3, kn, 0, _left_jacobian_inv(g, 1.0), self.has_v[k] & free_c[kn]),
-        ]
+        terms = self._terms(c, v, k, eqs)
         ri: list[IntArray] = []
         ci: list[IntArray] = []
         vals: list[FloatArray] = []
@@ -226,3 +263,76 @@ class BlockSystem:
         c2[blocks] = moved / np.linalg.norm(moved, axis=1, keepdims=True)
         v2[blocks] = v[blocks] + d[:, 3:]
         return c2, v2
+
+
+class _BandLayout:
+    """Where each Jacobian entry of a whole chain goes in LAPACK's band storage.
+
+    The blocks of a chain are banded in their own order; those of a loop are
+    taken in the folded order ``0, N-1, 1, N-2, ...``, where the cyclic
+    neighbours are at most two blocks apart, so the band stays narrow.
+    """
+
+    def __init__(self, system: BlockSystem, terms: list[tuple[int, IntArray, int, FloatArray,
+                                                               BoolArray]]) -> None:
+        nb = system.n
+        size = 6 * nb
+        where = np.arange(nb)
+        if system.closed:
+            order = np.empty(nb, dtype=np.intp)
+            order[0::2] = np.arange((nb + 1) // 2)
+            order[1::2] = nb - 1 - np.arange(nb // 2)
+            where[order] = np.arange(nb)  # block -> position
+        self.slot: IntArray = (6 * where[:, None] + np.arange(6)).reshape(-1)
+        self.back: IntArray = np.argsort(self.slot)
+        three = np.arange(3)
+        k = np.arange(nb)
+        rows, cols = [], []
+        self.valid: list[BoolArray] = []
+        for off_r, col_block, off_c, _mats, valid in terms:  # valid: fixed by the layout
+            r = self.slot[6 * k[valid, None] + off_r + three]  # (N', 3)
+            c = self.slot[6 * col_block[valid, None] + off_c + three]
+            rows.append(np.repeat(r, 3, axis=1).reshape(-1))
+            cols.append(np.tile(c, (1, 3)).reshape(-1))
+            self.valid.append(valid)
+        row, col = np.concatenate(rows), np.concatenate(cols)
+        self.kl = int(max(0, np.max(row - col)))
+        self.ku = int(max(0, np.max(col - row)))
+        self.shape = (2 * self.kl + self.ku + 1, size)
+        self.flat: list[IntArray] = [
+            (self.kl + self.ku + r - c) * size + c for r, c in zip(rows, cols, strict=True)
+        ]
+        missing = np.stack([~system.has_r] * 3 + [~system.has_v] * 3, axis=1).reshape(-1)
+        d = self.slot[np.nonzero(missing)[0]]
+        self.dummy: IntArray = (self.kl + self.ku) * size + d
+
+
+class BandedFactor:
+    """LU factor (LAPACK ``gbtrf``, partial pivoting) of a whole chain's Jacobian.
+
+    O(N) in time and memory; see :meth:`BlockSystem.factor`.
+    """
+
+    def __init__(
+        self,
+        layout: _BandLayout,
+        terms: list[tuple[int, IntArray, int, FloatArray, BoolArray]],
+    ) -> None:
+        ab = np.zeros(layout.shape)
+        flat = ab.reshape(-1)
+        for (_r, _b, _c, mats, _v), valid, idx in zip(
+            terms, layout.valid, layout.flat, strict=True
+        ):
+            flat[idx] += mats[valid].reshape(-1)
+        flat[layout.dummy] = 1.0
+        self._lu, self._piv, info = lapack.dgbtrf(ab, layout.kl, layout.ku, overwrite_ab=1)
+        if info > 0:
+            raise RuntimeError("singular matrix")
+        self._layout = layout
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        """Solution of ``jacobian x = rhs`` for ``rhs`` of shape (6N,)."""
+        lay = self._layout
+        x, _info = lapack.dgbtrs(self._lu, lay.kl, lay.ku, rhs[lay.back], self._piv)
+        out: FloatArray = np.asarray(x, dtype=np.float64)[lay.slot]
+        return out
