@@ -192,10 +192,13 @@ def fit_controls(
     # keys the plain start meets fewer folds.
     tries = [((c, v), 1.0), (plain, _GIVE_UP), ((c, v), _GIVE_UP), (plain, 1e-4), ((c, v), 1e-4)]
     for start, least in tries:
+        first = 0.25 if start is plain else 1.0  # far from the keys' curve: short steps
         if budget <= 0:
             break
         try:
-            cs, vs = _homotopy(system, everything, start[0], start[1], tolerance, budget, least)
+            cs, vs = _homotopy(
+                system, everything, start[0], start[1], tolerance, budget, least, first
+            )
             return cs, vs[:m]
         except NotConverged as exc:
             budget = exc.where  # iterations left
@@ -213,6 +216,7 @@ def _homotopy(
     tolerance: float,
     budget: int,
     least: float = 1e-4,
+    first: float = 1.0,
 ) -> tuple[FloatArray, FloatArray]:
     """Newton homotopy on ``blocks`` from ``(c, v)``: ``r(x) = (1 - lam) r(x0)``, lam 0 to 1.
 
@@ -221,7 +225,7 @@ def _homotopy(
     :class:`NotConverged` with ``where`` = iterations left.
     """
     r0 = system.equations(c, v, blocks)
-    lam, dlam = 0.0, 1.0
+    lam, dlam = 0.0, first
     worst = float(np.max(_norms(r0)))
     while budget > 0:
         nxt = min(1.0, lam + dlam)

@@ -299,12 +299,15 @@ class _BandLayout:
         self.kl = int(max(0, np.max(row - col)))
         self.ku = int(max(0, np.max(col - row)))
         self.shape = (2 * self.kl + self.ku + 1, size)
+        # Fortran order (LAPACK's), as the flat index of its C-order transpose
+        height = 2 * self.kl + self.ku + 1
         self.flat: list[IntArray] = [
-            (self.kl + self.ku + r - c) * size + c for r, c in zip(rows, cols, strict=True)
+            c * height + self.kl + self.ku + r - c for r, c in zip(rows, cols, strict=True)
         ]
         missing = np.stack([~system.has_r] * 3 + [~system.has_v] * 3, axis=1).reshape(-1)
         d = self.slot[np.nonzero(missing)[0]]
-        self.dummy: IntArray = (self.kl + self.ku) * size + d
+        self.dummy: IntArray = d * height + self.kl + self.ku
+        self.folded = system.closed
 
 
 class BandedFactor:
@@ -318,14 +321,14 @@ class BandedFactor:
         layout: _BandLayout,
         terms: list[tuple[int, IntArray, int, FloatArray, BoolArray]],
     ) -> None:
-        ab = np.zeros(layout.shape)
-        flat = ab.reshape(-1)
+        ab_t = np.zeros(layout.shape[::-1])  # C order of the transpose = Fortran order
+        flat = ab_t.reshape(-1)
         for (_r, _b, _c, mats, _v), valid, idx in zip(
             terms, layout.valid, layout.flat, strict=True
         ):
             flat[idx] += mats[valid].reshape(-1)
         flat[layout.dummy] = 1.0
-        self._lu, self._piv, info = lapack.dgbtrf(ab, layout.kl, layout.ku, overwrite_ab=1)
+        self._lu, self._piv, info = lapack.dgbtrf(ab_t.T, layout.kl, layout.ku, overwrite_ab=1)
         if info > 0:
             raise RuntimeError("singular matrix")
         self._layout = layout
@@ -333,6 +336,7 @@ class BandedFactor:
     def solve(self, rhs: FloatArray) -> FloatArray:
         """Solution of ``jacobian x = rhs`` for ``rhs`` of shape (6N,)."""
         lay = self._layout
-        x, _info = lapack.dgbtrs(self._lu, lay.kl, lay.ku, rhs[lay.back], self._piv)
-        out: FloatArray = np.asarray(x, dtype=np.float64)[lay.slot]
-        return out
+        b = rhs[lay.back] if lay.folded else rhs
+        x, _info = lapack.dgbtrs(self._lu, lay.kl, lay.ku, b, self._piv)
+        out: FloatArray = np.asarray(x, dtype=np.float64)
+        return out[lay.slot] if lay.folded else out
