@@ -266,54 +266,68 @@ class BlockSystem:
 
 
 class _BandLayout:
-    """Where each Jacobian entry of a whole chain goes in LAPACK's band storage.
+    """Where each Jacobian entry of a whole chain goes: LAPACK band storage and a border.
 
-    The blocks of a chain are banded in their own order; those of a loop are
-    taken in the folded order ``0, N-1, 1, N-2, ...``, where the cyclic
-    neighbours are at most two blocks apart, so the band stays narrow.
+    In the interleaved order a chain's matrix is banded. A loop's is banded
+    too except for its corners (the first knot's residual depends on the last
+    block, the last consistency on the first control): its last block is
+    kept as a border of 6 rows and columns, eliminated by a 6x6 Schur
+    complement, so the band stays as narrow as a chain's.
     """
 
-    def __init__(self, system: BlockSystem, terms: list[tuple[int, IntArray, int, FloatArray,
-                                                               BoolArray]]) -> None:
-        nb = system.n
-        size = 6 * nb
-        where = np.arange(nb)
-        if system.closed:
-            order = np.empty(nb, dtype=np.intp)
-            order[0::2] = np.arange((nb + 1) // 2)
-            order[1::2] = nb - 1 - np.arange(nb // 2)
-            where[order] = np.arange(nb)  # block -> position
-        self.slot: IntArray = (6 * where[:, None] + np.arange(6)).reshape(-1)
-        self.back: IntArray = np.argsort(self.slot)
+    def __init__(
+        self,
+        system: BlockSystem,
+        terms: list[tuple[int, IntArray, int, FloatArray, BoolArray]],
+    ) -> None:
+        size = 6 * system.n
+        self.border = 6 if system.closed else 0
+        inner = size - self.border
+        self.inner = inner
         three = np.arange(3)
-        k = np.arange(nb)
-        rows, cols = [], []
+        k = np.arange(system.n)
         self.valid: list[BoolArray] = []
+        self.pick: list[tuple[BoolArray, BoolArray, BoolArray, BoolArray]] = []
+        rows, cols = [], []
         for off_r, col_block, off_c, _mats, valid in terms:  # valid: fixed by the layout
-            r = self.slot[6 * k[valid, None] + off_r + three]  # (N', 3)
-            c = self.slot[6 * col_block[valid, None] + off_c + three]
-            rows.append(np.repeat(r, 3, axis=1).reshape(-1))
-            cols.append(np.tile(c, (1, 3)).reshape(-1))
+            r = 6 * k[valid, None] + off_r + three  # (N', 3)
+            c = 6 * col_block[valid, None] + off_c + three
+            row = np.repeat(r, 3, axis=1).reshape(-1)
+            col = np.tile(c, (1, 3)).reshape(-1)
+            band = (row < inner) & (col < inner)
             self.valid.append(valid)
-        row, col = np.concatenate(rows), np.concatenate(cols)
-        self.kl = int(max(0, np.max(row - col)))
-        self.ku = int(max(0, np.max(col - row)))
-        self.shape = (2 * self.kl + self.ku + 1, size)
-        # Fortran order (LAPACK's), as the flat index of its C-order transpose
+            self.pick.append(
+                (band, (row < inner) & ~band, (col < inner) & ~band, ~band & (row >= inner)
+                 & (col >= inner))
+            )
+            rows.append(row)
+            cols.append(col)
+        band_r = np.concatenate([r[p[0]] for r, p in zip(rows, self.pick, strict=True)])
+        band_c = np.concatenate([c[p[0]] for c, p in zip(cols, self.pick, strict=True)])
+        self.kl = int(max(0, np.max(band_r - band_c)))
+        self.ku = int(max(0, np.max(band_c - band_r)))
         height = 2 * self.kl + self.ku + 1
-        self.flat: list[IntArray] = [
-            c * height + self.kl + self.ku + r - c for r, c in zip(rows, cols, strict=True)
-        ]
+        self.shape = (height, inner)
+        # band entries: Fortran order (LAPACK's), as the flat index of its C-order transpose
+        self.flat: list[IntArray] = []
+        self.e_at: list[IntArray] = []  # E (inner, 6): rows of the band, border columns
+        self.f_at: list[IntArray] = []  # F (6, inner)
+        self.d_at: list[IntArray] = []  # D (6, 6)
+        for r, c, (band, e, f, d) in zip(rows, cols, self.pick, strict=True):
+            self.flat.append(c[band] * height + self.kl + self.ku + r[band] - c[band])
+            self.e_at.append(r[e] * 6 + (c[e] - inner))
+            self.f_at.append((r[f] - inner) * inner + c[f])
+            self.d_at.append((r[d] - inner) * 6 + (c[d] - inner))
         missing = np.stack([~system.has_r] * 3 + [~system.has_v] * 3, axis=1).reshape(-1)
-        d = self.slot[np.nonzero(missing)[0]]
-        self.dummy: IntArray = d * height + self.kl + self.ku
-        self.folded = system.closed
+        d_idx = np.nonzero(missing)[0]  # none in a loop
+        self.dummy: IntArray = d_idx * height + self.kl + self.ku
 
 
 class BandedFactor:
     """LU factor (LAPACK ``gbtrf``, partial pivoting) of a whole chain's Jacobian.
 
-    O(N) in time and memory; see :meth:`BlockSystem.factor`.
+    O(N) in time and memory; a loop's border is eliminated through its 6x6
+    Schur complement. See :meth:`BlockSystem.factor`.
     """
 
     def __init__(
@@ -321,22 +335,47 @@ class BandedFactor:
         layout: _BandLayout,
         terms: list[tuple[int, IntArray, int, FloatArray, BoolArray]],
     ) -> None:
+        inner, nb6 = layout.inner, layout.border
         ab_t = np.zeros(layout.shape[::-1])  # C order of the transpose = Fortran order
         flat = ab_t.reshape(-1)
-        for (_r, _b, _c, mats, _v), valid, idx in zip(
-            terms, layout.valid, layout.flat, strict=True
+        e = np.zeros(inner * nb6)
+        f = np.zeros(nb6 * inner)
+        d = np.zeros(nb6 * nb6)
+        for (_r, _b, _c, mats, _v), valid, pick, idx, e_at, f_at, d_at in zip(
+            terms, layout.valid, layout.pick, layout.flat, layout.e_at, layout.f_at,
+            layout.d_at, strict=True,
         ):
-            flat[idx] += mats[valid].reshape(-1)
+            vals = mats[valid].reshape(-1)
+            flat[idx] += vals[pick[0]]
+            if nb6:
+                np.add.at(e, e_at, vals[pick[1]])
+                np.add.at(f, f_at, vals[pick[2]])
+                np.add.at(d, d_at, vals[pick[3]])
         flat[layout.dummy] = 1.0
         self._lu, self._piv, info = lapack.dgbtrf(ab_t.T, layout.kl, layout.ku, overwrite_ab=1)
         if info > 0:
             raise RuntimeError("singular matrix")
         self._layout = layout
+        if nb6:
+            self._z = self._band_solve(e.reshape(inner, nb6))  # B^-1 E
+            self._f = f.reshape(nb6, inner)
+            schur = d.reshape(nb6, nb6) - self._f @ self._z
+            self._s_lu, self._s_piv, info = lapack.dgetrf(schur)
+            if info > 0:
+                raise RuntimeError("singular matrix")
+
+    def _band_solve(self, rhs: FloatArray) -> FloatArray:
+        lay = self._layout
+        x, _info = lapack.dgbtrs(self._lu, lay.kl, lay.ku, rhs, self._piv)
+        out: FloatArray = np.asarray(x, dtype=np.float64)
+        return out
 
     def solve(self, rhs: FloatArray) -> FloatArray:
         """Solution of ``jacobian x = rhs`` for ``rhs`` of shape (6N,)."""
         lay = self._layout
-        b = rhs[lay.back] if lay.folded else rhs
-        x, _info = lapack.dgbtrs(self._lu, lay.kl, lay.ku, b, self._piv)
-        out: FloatArray = np.asarray(x, dtype=np.float64)
-        return out[lay.slot] if lay.folded else out
+        if not lay.border:
+            return self._band_solve(rhs)
+        y = self._band_solve(rhs[: lay.inner])
+        x2, _info = lapack.dgetrs(self._s_lu, self._s_piv, rhs[lay.inner:] - self._f @ y)
+        out: FloatArray = np.concatenate([y - self._z @ x2, x2])
+        return out
