@@ -50,6 +50,8 @@ _ATTEMPT = 12
 _GIVE_UP = 1e-2
 #: Newton iterations after which a residual not yet halved ends the attempt.
 _PATIENCE = 3
+#: Residual (rad) of the linear guess beyond which Newton straight from it is not tried.
+_FAR = 1.0
 
 
 class NotConverged(ValueError):
@@ -191,6 +193,8 @@ def fit_controls(
     # (the other often has none), patiently only if both meet one. On random
     # keys the plain start meets fewer folds.
     tries = [((c, v), 1.0), (plain, _GIVE_UP), ((c, v), _GIVE_UP), (plain, 1e-4), ((c, v), 1e-4)]
+    if float(np.max(_norms(system.equations(c, v)))) > _FAR:
+        tries = tries[1:]  # the linear guess is far off: Newton from it would not converge
     for start, least in tries:
         first = 0.25 if start is plain else 1.0  # far from the keys' curve: short steps
         if budget <= 0:

@@ -286,7 +286,7 @@ class _BandLayout:
         self.inner = inner
         three = np.arange(3)
         k = np.arange(system.n)
-        self.valid: list[BoolArray] = []
+        self.valid: list[IntArray] = []
         self.pick: list[tuple[BoolArray, BoolArray, BoolArray, BoolArray]] = []
         rows, cols = [], []
         for off_r, col_block, off_c, _mats, valid in terms:  # valid: fixed by the layout
@@ -295,7 +295,7 @@ class _BandLayout:
             row = np.repeat(r, 3, axis=1).reshape(-1)
             col = np.tile(c, (1, 3)).reshape(-1)
             band = (row < inner) & (col < inner)
-            self.valid.append(valid)
+            self.valid.append(np.flatnonzero(valid))
             self.pick.append(
                 (band, (row < inner) & ~band, (col < inner) & ~band, ~band & (row >= inner)
                  & (col >= inner))
@@ -318,6 +318,10 @@ class _BandLayout:
             self.e_at.append(r[e] * 6 + (c[e] - inner))
             self.f_at.append((r[f] - inner) * inner + c[f])
             self.d_at.append((r[d] - inner) * 6 + (c[d] - inner))
+        # index arrays: faster than the masks when filling
+        self.picks: list[tuple[IntArray, ...]] = [
+            tuple(np.flatnonzero(m) for m in p) for p in self.pick
+        ]
         missing = np.stack([~system.has_r] * 3 + [~system.has_v] * 3, axis=1).reshape(-1)
         d_idx = np.nonzero(missing)[0]  # none in a loop
         self.dummy: IntArray = d_idx * height + self.kl + self.ku
@@ -342,15 +346,17 @@ class BandedFactor:
         f = np.zeros(nb6 * inner)
         d = np.zeros(nb6 * nb6)
         for (_r, _b, _c, mats, _v), valid, pick, idx, e_at, f_at, d_at in zip(
-            terms, layout.valid, layout.pick, layout.flat, layout.e_at, layout.f_at,
+            terms, layout.valid, layout.picks, layout.flat, layout.e_at, layout.f_at,
             layout.d_at, strict=True,
         ):
-            vals = mats[valid].reshape(-1)
-            flat[idx] += vals[pick[0]]
+            vals = mats.reshape(-1, 9)[valid].reshape(-1)
             if nb6:
+                flat[idx] += vals[pick[0]]
                 np.add.at(e, e_at, vals[pick[1]])
                 np.add.at(f, f_at, vals[pick[2]])
                 np.add.at(d, d_at, vals[pick[3]])
+            else:  # a chain: all in the band
+                flat[idx] += vals
         flat[layout.dummy] = 1.0
         self._lu, self._piv, info = lapack.dgbtrf(ab_t.T, layout.kl, layout.ku, overwrite_ab=1)
         if info > 0:
