@@ -13,19 +13,23 @@ closed mode). Measured:
 (b) build time and peak memory (``tracemalloc``) for N keys, from 8 to 10,000, on
     random keys and on a smooth chain (steps of 0.3 rad about random axes).
 
-Times are CPU time (``time.process_time``). Each curve is checked to pass through
-its keys (largest angle, rad) and to be C2 at its knots. The markdown is printed and
-written to ``bench/results_c2.md``.
+Times are CPU time (``time.process_time``; the machine is shared, so wall time, also
+given for (b), is noisy) with the load average at the start of the run. Each curve
+is checked to pass through its keys (largest angle, rad) and to be C2 at its knots.
+The markdown is printed and written to ``bench/results_c2.md`` (``--sets`` sets how
+many key sets table (a) tries per row, 1000 by default).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import time
 import tracemalloc
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -36,14 +40,16 @@ from scipy.spatial.transform import Rotation, RotationSpline
 from trajgen.splines import CumulativeBSpline
 
 
-def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
+def timed(fn: Callable[[], Any], repeats: int) -> tuple[float, float, Any]:
+    """Median CPU time and median wall time (s) of ``repeats`` calls after a warm-up."""
     out = fn()
-    times = []
+    times, walls = [], []
     for _ in range(repeats):
-        t0 = time.process_time()
+        t0, w0 = time.process_time(), time.perf_counter()
         out = fn()
         times.append(time.process_time() - t0)
-    return statistics.median(times), out
+        walls.append(time.perf_counter() - w0)
+    return statistics.median(times), statistics.median(walls), out
 
 
 def peak_memory(fn: Callable[[], Any]) -> float:
@@ -84,15 +90,18 @@ def c2_jump(spline: CumulativeBSpline) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sets", type=int, default=None, help="key sets per row of table (a)")
     args = ap.parse_args(argv)
-    n_sets = 100 if args.quick else 1000
+    n_sets = args.sets or (100 if args.quick else 1000)
+    load = os.getloadavg()
     sizes = [8, 100, 1000] if args.quick else [8, 100, 1500, 3000, 10000]
     lines = [
         "# C2 interpolation through keys: CumulativeBSpline.interpolate vs scipy RotationSpline",
         "",
         f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}; "
         "times are CPU time (time.process_time: the machine is shared by other agents, so wall "
-        "time is noisy).",
+        f"time is noisy). Load average at the start: {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} "
+        "(2 cores).",
         "",
         f"## (a) Success on Rotation.random(N) keys ({n_sets} key sets each)",
         "",
@@ -123,9 +132,10 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "## (b) Build time and peak memory for N keys",
         "",
-        "| keys | N | closed | interpolate (ms) | peak memory (MiB) | residual (rad) "
-        "| scipy RotationSpline (ms) | ratio (ours / scipy) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| keys | N | closed | interpolate, CPU (ms) | wall (ms) | peak memory (MiB) "
+        "| residual (rad) | largest C2 jump (rel.) | scipy RotationSpline, CPU (ms) "
+        "| ratio (ours / scipy) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for kind in ("smooth chain (0.3 rad steps)", "Rotation.random"):
         for n in sizes:
@@ -133,33 +143,31 @@ def main(argv: list[str] | None = None) -> int:
                 n, random_state=1
             )
             for closed in (False, True):
-                reps = 1 if n >= 3000 else 3
+                reps = 3
                 try:
-                    t_ours, spline = timed(
-                        lambda k=keys, c=closed: CumulativeBSpline.interpolate(k, closed=c), reps
-                    )
+                    build = partial(CumulativeBSpline.interpolate, keys, closed=closed)
+                    t_ours, w_ours, spline = timed(build, reps)
                 except ValueError as exc:
-                    lines.append(f"| {kind} | {n} | {closed} | failed: {exc} | | | | |")
+                    lines.append(f"| {kind} | {n} | {closed} | failed: {exc} | | | | | | |")
                     continue
-                mem = peak_memory(
-                    lambda k=keys, c=closed: CumulativeBSpline.interpolate(k, closed=c)
-                )
+                mem = peak_memory(build)
                 if closed:
                     sc, ratio = "no closed mode", "-"
                 else:
-                    t_sc, _ = timed(
-                        lambda k=keys: RotationSpline(np.arange(float(len(k))), k), reps
-                    )
+                    peer = partial(RotationSpline, np.arange(float(len(keys))), keys)
+                    t_sc, _w, _ = timed(peer, reps)
                     sc, ratio = f"{1e3 * t_sc:.1f}", f"{t_ours / t_sc:.1f}"
                 lines.append(
-                    f"| {kind} | {n} | {closed} | {1e3 * t_ours:.1f} | {mem:.1f} "
-                    f"| {through(spline, keys):.1e} | {sc} | {ratio} |"
+                    f"| {kind} | {n} | {closed} | {1e3 * t_ours:.1f} | {1e3 * w_ours:.1f} "
+                    f"| {mem:.1f} | {through(spline, keys):.1e} | {c2_jump(spline):.1e} "
+                    f"| {sc} | {ratio} |"
                 )
                 print(lines[-1])
     text = "\n".join(lines)
     print(text)
     if not args.quick:
         Path(__file__).with_name("results_c2.md").write_text(text + "\n")
+    print(f"load average at the end: {os.getloadavg()}")
     return 0
 
 

@@ -286,13 +286,19 @@ def test_bspline_interpolate_refuses_when_it_cannot_converge() -> None:
         CumulativeBSpline.interpolate(keys, max_iterations=1)
 
 
-@settings(max_examples=40, deadline=None)
-@given(st.integers(2, 12), st.booleans(), st.integers(0, 2**32 - 1), st.booleans())
+@settings(max_examples=60, deadline=None)
+@given(
+    st.one_of(st.integers(2, 12), st.integers(13, 80)),
+    st.booleans(),
+    st.integers(0, 2**32 - 1),
+    st.booleans(),
+)
 def test_bspline_interpolate_through_random_keys(
     n: int, closed: bool, seed: int, uneven: bool
 ) -> None:
     # any keys whose neighbours are less than 180 degrees apart (issue 16), uniform
-    # knots or spans within 2.5x
+    # knots or spans within 2.5x; short sets and chains long enough for the banded
+    # factor of the whole chain (8 keys and more)
     keys = Rotation.random(n, random_state=seed)
     rng = np.random.default_rng(seed)
     times = np.cumsum(rng.uniform(0.6, 1.5, n + closed)) if uneven else None
@@ -309,6 +315,18 @@ def test_bspline_interpolate_through_random_keys(
     chained = c[: len(nxt)] * Rotation.from_rotvec(np.array(spline.control_increments))
     assert np.max((chained * c[nxt].inv()).magnitude()) <= 1e-9
     assert spline.control_increments.shape == (len(nxt), 3)
+
+
+def test_bspline_interpolate_through_many_random_keys() -> None:
+    # 2,000 random keys (about 11% of the steps above 170 degrees), open and closed:
+    # through the keys and C2 at every knot
+    keys = Rotation.random(2000, random_state=7)
+    for closed in (False, True):
+        spline = CumulativeBSpline.interpolate(keys, closed=closed)
+        assert np.max((spline(key_params(spline)) * keys.inv()).magnitude()) <= 1e-12
+        knots = inner_knots(spline)
+        assert jump(spline, knots, 1) <= 1e-9
+        assert jump(spline, knots, 2) <= 1e-9
 
 
 # ------------------------------------------------------------------ degenerate
