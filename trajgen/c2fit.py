@@ -18,13 +18,18 @@ and ``v`` with ``q(t_k) = key_k`` at every knot:
    increments both unknown (the increments are free vectors; eliminating them
    through the controls would be singular at a full-turn increment). Equation
    pair ``k`` involves unknowns ``k - 1, k, k + 1`` only: interleaved, the
-   Jacobian is banded (block tridiagonal, cyclic for loops). It is measured by
-   forward differences in 18 evaluations (3 colour groups x 6 axes) and
-   factored with natural ordering, so time and memory are O(N); the factor is
-   reused while it keeps converging fast;
-3. globalised as a Newton homotopy ``r(x) = (1 - lam) r(x0)``, lam from 0 to 1
-   with an adaptive step; if that path meets a fold it starts again from the
-   keys themselves (short-arc increments).
+   Jacobian is banded (block tridiagonal, cyclic for loops). Its 3x3 blocks
+   are closed form (:mod:`trajgen.c2system`); the whole chain's is factored
+   by LAPACK's banded LU (a loop's corners through a 6x6 Schur complement),
+   so time and memory are O(N); the factor is reused while it keeps
+   converging fast;
+3. Newton straight from the linear guess when it is close (smooth keys),
+   else globalised as a Newton homotopy ``r(x) = (1 - lam) r(x0)``, lam from
+   0 to 1 with an adaptive step, first from the keys themselves (short-arc
+   increments), then from the linear guess: on random keys the linear guess
+   is far off (residuals near 3 rad) and its path meets folds more often. A
+   start whose step in lam falls below 1e-2 is given up at first and only
+   retried patiently (to 1e-4) when both starts failed.
 
 Pure math, no I/O.
 """
@@ -224,9 +229,11 @@ def _homotopy(
 ) -> tuple[FloatArray, FloatArray]:
     """Newton homotopy on ``blocks`` from ``(c, v)``: ``r(x) = (1 - lam) r(x0)``, lam 0 to 1.
 
-    The unknowns of other blocks are held fixed. The step in lam is shortened
-    when Newton stalls and lengthened when it succeeds. Raises
-    :class:`NotConverged` with ``where`` = iterations left.
+    The unknowns of other blocks are held fixed. The step in lam starts at
+    ``first``, is quartered when Newton stalls and doubled when it succeeds;
+    the homotopy gives up when it falls below ``least`` (``least >= 1``: one
+    try of the full step, plain Newton). Raises :class:`NotConverged` with
+    ``where`` = iterations left.
     """
     r0 = system.equations(c, v, blocks)
     lam, dlam = 0.0, first

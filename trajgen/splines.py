@@ -380,12 +380,13 @@ class CumulativeBSpline(QuaternionSpline):
         a control step may exceed a half turn) with ``q(t_k) = key_k``. The
         initial guess solves the linear problem (exact on a single-axis path);
         Newton steps on the knot residuals ``r_k = 2 log(q(t_k)^-1 key_k)``
-        then solve the block-tridiagonal (cyclic for loops) Jacobian as a sparse
-        system, with backtracking so the residual always shrinks: O(N) time and
-        memory. Any keys whose neighbours are less than 180 degrees apart work,
-        unless the interpolant would need a control step of a full turn or
-        more (where the cumulative form is singular), as a zig-zag of large
-        steps does.
+        (a homotopy when the guess is far off) then solve the block-tridiagonal
+        (cyclic for loops) closed-form Jacobian by a banded LU, with
+        backtracking so the residual always shrinks: O(N) time and memory.
+        Any keys whose neighbours are less than 180 degrees apart work, unless
+        the interpolant would need a control step of a full turn or more
+        (where the cumulative form is singular), as a zig-zag of large steps
+        does.
 
         Parameters
         ----------
