@@ -286,7 +286,7 @@ class _BandLayout:
         self.inner = inner
         three = np.arange(3)
         k = np.arange(system.n)
-        self.valid: list[IntArray] = []
+        self.valid: list[IntArray | None] = []
         self.pick: list[tuple[BoolArray, BoolArray, BoolArray, BoolArray]] = []
         rows, cols = [], []
         for off_r, col_block, off_c, _mats, valid in terms:  # valid: fixed by the layout
@@ -295,7 +295,7 @@ class _BandLayout:
             row = np.repeat(r, 3, axis=1).reshape(-1)
             col = np.tile(c, (1, 3)).reshape(-1)
             band = (row < inner) & (col < inner)
-            self.valid.append(np.flatnonzero(valid))
+            self.valid.append(None if np.all(valid) else np.flatnonzero(valid))
             self.pick.append(
                 (band, (row < inner) & ~band, (col < inner) & ~band, ~band & (row >= inner)
                  & (col >= inner))
@@ -349,14 +349,15 @@ class BandedFactor:
             terms, layout.valid, layout.picks, layout.flat, layout.e_at, layout.f_at,
             layout.d_at, strict=True,
         ):
-            vals = mats.reshape(-1, 9)[valid].reshape(-1)
+            # (the terms' entries are distinct from 8 blocks on, so plain stores do)
+            vals = mats.reshape(-1) if valid is None else mats.reshape(-1, 9)[valid].reshape(-1)
             if nb6:
-                flat[idx] += vals[pick[0]]
-                np.add.at(e, e_at, vals[pick[1]])
-                np.add.at(f, f_at, vals[pick[2]])
-                np.add.at(d, d_at, vals[pick[3]])
+                flat[idx] = vals[pick[0]]
+                e[e_at] = vals[pick[1]]
+                f[f_at] = vals[pick[2]]
+                d[d_at] = vals[pick[3]]
             else:  # a chain: all in the band
-                flat[idx] += vals
+                flat[idx] = vals
         flat[layout.dummy] = 1.0
         self._lu, self._piv, info = lapack.dgbtrf(ab_t.T, layout.kl, layout.ku, overwrite_ab=1)
         if info > 0:
