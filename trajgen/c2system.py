@@ -74,18 +74,18 @@ def _left_jacobian_inv(x: FloatArray, sign: float) -> FloatArray:
     return _so3(x, np.full(len(x), 0.5 * sign), coef)
 
 
-def _matrix(q: FloatArray) -> FloatArray:
-    """Rotation matrices of unit quaternions (x, y, z, w), (K, 4) -> (K, 3, 3)."""
+def _matrix_t(q: FloatArray) -> FloatArray:
+    """Transposed rotation matrices (the inverse rotations) of unit quaternions, (K, 3, 3)."""
     x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     out = np.empty((len(q), 3, 3))
     out[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    out[:, 0, 1] = 2 * (x * y - z * w)
-    out[:, 0, 2] = 2 * (x * z + y * w)
-    out[:, 1, 0] = 2 * (x * y + z * w)
+    out[:, 1, 0] = 2 * (x * y - z * w)
+    out[:, 2, 0] = 2 * (x * z + y * w)
+    out[:, 0, 1] = 2 * (x * y + z * w)
     out[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    out[:, 1, 2] = 2 * (y * z - x * w)
-    out[:, 2, 0] = 2 * (x * z - y * w)
-    out[:, 2, 1] = 2 * (y * z + x * w)
+    out[:, 2, 1] = 2 * (y * z - x * w)
+    out[:, 0, 2] = 2 * (x * z - y * w)
+    out[:, 1, 2] = 2 * (y * z + x * w)
     out[:, 2, 2] = 1 - 2 * (x * x + y * y)
     return out
 
@@ -163,21 +163,31 @@ class BlockSystem:
         b = quat.exp(self.b2[k, None] * v[k])
         jl_r = _left_jacobian_inv(r, -1.0)
         jl_g = _left_jacobian_inv(g, -1.0)
-        rb_t = _matrix(b).transpose(0, 2, 1)
-        rab_t = _matrix(quat.mul(a, b)).transpose(0, 2, 1)
-        rd_t = _matrix(quat.exp(v[k])).transpose(0, 2, 1)
+        jr_g = np.ascontiguousarray(jl_g.transpose(0, 2, 1))  # Jr^-1(g) = Jl^-1(g)^T
+        rb_t = _matrix_t(b)
+        rab_t = _matrix_t(quat.mul(a, b))
+        rd_t = _matrix_t(quat.exp(v[k]))
         jr1 = _right_jacobian(2.0 * self.b1[k, None] * v[kp])
         jr2 = _right_jacobian(2.0 * self.b2[k, None] * v[k])
         jrv = _right_jacobian(2.0 * v[k])
         free_c = self.has_r  # a free control <=> its knot residual is an equation
+        m1 = jl_r @ rab_t
+        m1 *= -1.0
+        m2 = jl_r @ (rb_t @ jr1)
+        m2 *= (-2.0 * self.b1[k])[:, None, None]
+        m3 = jl_r @ jr2
+        m3 *= (-2.0 * self.b2[k])[:, None, None]
+        m4 = jl_g @ rd_t
+        m4 *= -1.0
+        m5 = jl_g @ jrv
+        m5 *= -2.0
         return [
-            (0, kp, 0, -jl_r @ rab_t, self.has_r[k] & free_c[kp]),
-            (0, kp, 3, -jl_r @ rb_t @ jr1 * (2.0 * self.b1[k, None, None]),
-             self.has_r[k] & self.has_v[kp]),
-            (0, k, 3, -jl_r @ jr2 * (2.0 * self.b2[k, None, None]), self.has_r[k] & self.has_v[k]),
-            (3, k, 0, -jl_g @ rd_t, self.has_v[k] & free_c[k]),
-            (3, k, 3, -2.0 * (jl_g @ jrv), self.has_v[k]),
-            (3, kn, 0, _left_jacobian_inv(g, 1.0), self.has_v[k] & free_c[kn]),
+            (0, kp, 0, m1, self.has_r[k] & free_c[kp]),
+            (0, kp, 3, m2, self.has_r[k] & self.has_v[kp]),
+            (0, k, 3, m3, self.has_r[k] & self.has_v[k]),
+            (3, k, 0, m4, self.has_v[k] & free_c[k]),
+            (3, k, 3, m5, self.has_v[k]),
+            (3, kn, 0, jr_g, self.has_v[k] & free_c[kn]),
         ]
 
     def factor(self, c: FloatArray, v: FloatArray, eqs: FloatArray) -> BandedFactor:
