@@ -11,9 +11,10 @@ end keys, the end knots are met by construction, there is no last increment)
 are identity rows of zero residual.
 
 The Jacobian is closed form (the derivative of ``exp`` is the right Jacobian
-of SO(3), that of ``Log(exp(a) x)`` the inverse left Jacobian), computed for
-any subset of blocks, so a solve restricted to a few windows of the chain costs
-in proportion to their size. Pure math, no I/O.
+of SO(3), that of ``Log(exp(a) x)`` the inverse left Jacobian), as a sparse
+matrix for any subset of blocks (the others held fixed) or, for the whole
+chain, straight into the band storage of LAPACK's banded LU
+(:class:`BandedFactor`). Pure math, no I/O.
 """
 
 from __future__ import annotations
