@@ -32,7 +32,7 @@ def _smoothstep(u: FloatArray) -> FloatArray:
 class _Shifted:
     """A timing evaluated at ``t0 + tau`` (held at rest at its ends when it is not periodic)."""
 
-    def __init__(self, timing: Timing, t0: float) -> None:
+    def __init__(self, timing: Timing, t0: float | FloatArray) -> None:
         self.timing = timing
         self.t0 = t0
 
@@ -66,15 +66,15 @@ BUMP_AREA = 64.0 / 140.0
 
 
 def _warp(
-    tau: FloatArray, duration: float, slow: float
+    tau: FloatArray, duration: float | FloatArray, slow: float | FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Loop time ``u(tau)`` and its derivatives for a slow-down of depth `slow`.
 
     ``rho = du / dtau = 1 - slow * b(tau / T)`` with the bump ``b(x) = 64 x^3 (1 - x)^3``
     (``b``, ``b'``, ``b''`` vanish at both ends, so the loops' states are unchanged there).
-    Returns ``u, rho, rho', rho''``.
+    Returns ``u, rho, rho', rho''``. `duration` and `slow` are scalars or one per `tau`.
     """
-    if slow == 0.0:
+    if np.ndim(slow) == 0 and slow == 0.0:
         one = np.ones_like(tau)
         return tau, one, np.zeros_like(tau), np.zeros_like(tau)
     T = duration
@@ -133,31 +133,72 @@ class Crossfade:
 
     def evaluate(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        m = len(tt)
-        h = STENCIL
-        offsets = np.array([-2.0, -1.0, 0.0, 1.0, 2.0]) * h
-        ts = (tt[:, None] + offsets[None, :]).reshape(-1)
-        us = _warp(ts, self.duration, self.slow)[0]
-        d = self._blend(us, ts, self.old.quat_xyzw(us)).reshape(m, 5, 4)
-        d0 = d[:, 2, :]
-        r = 2.0 * quat.log(quat.mul(d, quat.conj(d0)[:, None, :]))  # (M, 5, 3), r[:, 2] = 0
-        rm2, rm1, rp1, rp2 = r[:, 0], r[:, 1], r[:, 3], r[:, 4]
-        w_d = (rm2 - 8.0 * rm1 + 8.0 * rp1 - rp2) / (12.0 * h)
-        a_d = (-rm2 + 16.0 * rm1 + 16.0 * rp1 - rp2) / (12.0 * h * h)
-        j_d = (-rm2 + 2.0 * rm1 - 2.0 * rp1 + rp2) / (2.0 * h**3) + 0.5 * np.cross(w_d, a_d)
-        u, rho, drho, d2rho = (x[:, None] for x in _warp(tt, self.duration, self.slow))
-        qa, wa, aa, ja = self.old.evaluate(u[:, 0])
-        # the old loop played at rate rho: chain rule in time
-        ja = rho**3 * ja + 3.0 * rho * drho * aa + d2rho * wa
-        aa = rho**2 * aa + drho * wa
-        wa = rho * wa
-        v = quat.rotate(d0, wa)  # the old loop's velocity, carried by D
-        ra = quat.rotate(d0, aa)
-        w = w_d + v
-        a = a_d + np.cross(w_d, v) + ra
-        j = (j_d + np.cross(a_d, v) + np.cross(w_d, np.cross(w_d, v)) + 2.0 * np.cross(w_d, ra)
-             + quat.rotate(d0, ja))
-        return quat.mul(d0, qa), w, a, j
+        return _fade(self.old, self.new, self.duration, self.slow, tt)
+
+    @staticmethod
+    def evaluate_many(
+        old: Timing,
+        t_old: float,
+        new: Timing,
+        fades: list[tuple[float, float, float]],
+        taus: list[FloatArray],
+    ) -> list[tuple[FloatArray, FloatArray, FloatArray, FloatArray]]:
+        """``Crossfade(old, t_old, new, t_new, duration, slow).evaluate(tau)`` for every
+        ``(t_new, duration, slow)`` in `fades` and its `taus`, in one vectorised evaluation
+        (the same values; a search looks at many candidates for the cost of one call)."""
+        sizes = [len(x) for x in taus]
+        tt = np.concatenate(taus)
+        per = [np.repeat(np.array([f[i] for f in fades], dtype=np.float64), sizes)
+               for i in range(3)]
+        values = _fade(_Shifted(old, t_old), _Shifted(new, per[0]), per[1], per[2], tt)
+        cuts = np.cumsum(sizes)[:-1]
+        parts = [np.split(v, cuts) for v in values]
+        return [(q, w, a, j) for q, w, a, j in zip(*parts, strict=True)]
+
+
+Param = float | FloatArray
+
+
+def _fade(old: _Shifted, new: _Shifted, duration: Param, slow: Param,
+          tt: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """A crossfade's values at transition times `tt`; `duration`, `slow` and the new loop's
+    start (``new.t0``) are scalars or one value per time."""
+    m = len(tt)
+    h = STENCIL
+    offsets = np.array([-2.0, -1.0, 0.0, 1.0, 2.0]) * h
+    ts = (tt[:, None] + offsets[None, :]).reshape(-1)
+
+    def five(x: Param) -> Param:  # a per-time parameter at the stencil's 5 points
+        return np.repeat(x, 5) if np.ndim(x) else x
+
+    us = _warp(ts, five(duration), five(slow))[0]
+    shifted = _Shifted(new.timing, five(new.t0))
+    qa5 = old.quat_xyzw(us)
+    qb = shifted.quat_xyzw(us)
+    flip = np.sum(qa5 * qb, axis=1) < 0.0
+    qb = np.where(flip[:, None], -qb, qb)
+    half = quat.log(quat.mul(qb, quat.conj(qa5)))  # half rotation vector old -> new
+    sigma = _smoothstep(ts / five(duration))
+    d = quat.exp(sigma[:, None] * half).reshape(m, 5, 4)
+    d0 = d[:, 2, :]
+    r = 2.0 * quat.log(quat.mul(d, quat.conj(d0)[:, None, :]))  # (M, 5, 3), r[:, 2] = 0
+    rm2, rm1, rp1, rp2 = r[:, 0], r[:, 1], r[:, 3], r[:, 4]
+    w_d = (rm2 - 8.0 * rm1 + 8.0 * rp1 - rp2) / (12.0 * h)
+    a_d = (-rm2 + 16.0 * rm1 + 16.0 * rp1 - rp2) / (12.0 * h * h)
+    j_d = (-rm2 + 2.0 * rm1 - 2.0 * rp1 + rp2) / (2.0 * h**3) + 0.5 * np.cross(w_d, a_d)
+    u, rho, drho, d2rho = (x[:, None] for x in _warp(tt, duration, slow))
+    qa, wa, aa, ja = old.evaluate(u[:, 0])
+    # the old loop played at rate rho: chain rule in time
+    ja = rho**3 * ja + 3.0 * rho * drho * aa + d2rho * wa
+    aa = rho**2 * aa + drho * wa
+    wa = rho * wa
+    v = quat.rotate(d0, wa)  # the old loop's velocity, carried by D
+    ra = quat.rotate(d0, aa)
+    w = w_d + v
+    a = a_d + np.cross(w_d, v) + ra
+    j = (j_d + np.cross(a_d, v) + np.cross(w_d, np.cross(w_d, v)) + 2.0 * np.cross(w_d, ra)
+         + quat.rotate(d0, ja))
+    return quat.mul(d0, qa), w, a, j
 
 
 def s_derivatives(timing: Timing, t: FloatArray) -> tuple[FloatArray, ...]:

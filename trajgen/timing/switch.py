@@ -80,6 +80,9 @@ OVERSAMPLE = 4
 SLOW_DOWNS = (0.0, 0.2, 0.4)
 #: Spacing (s) of the first, coarse look at a candidate transition length (at least a tick).
 COARSE = 0.01
+#: The rough look before the coarse one: every ROUGH-th of its times (a subset of them, so
+#: what fails the rough look fails the coarse one), all lengths and slow-downs at once.
+ROUGH = 5
 #: Later switch ticks tried (evenly over :data:`SEARCH` of the old loop) when no direct join
 #: starts at the first one: a join along the same path (cheap to try), and a crossfade
 #: between two paths (none: a failed crossfade costs tens of milliseconds per candidate, and
@@ -232,9 +235,10 @@ def _candidates(
     return picked
 
 
-def _coarse(n: int, rate: float) -> FloatArray:
-    """Transition times (s) of the coarse look at `n` ticks: every :data:`COARSE` seconds."""
-    stride = max(1, round(COARSE * rate))
+def _coarse(n: int, rate: float, every: int = 1) -> FloatArray:
+    """Transition times (s) of the coarse look at `n` ticks: every :data:`COARSE` seconds
+    (every `every`-th of those)."""
+    stride = max(1, round(COARSE * rate)) * every
     out: FloatArray = np.arange(0, n, stride) / rate
     return out
 
@@ -318,37 +322,59 @@ def _direct(
     spare = 0.5 * limits.max_angular_acceleration
     guess = max(MIN_JOIN, math.sqrt(5.77 * gap / spare), 3.75 * dw / spare)
     before = _before(old, index)
+    sizes = []  # transition lengths (ticks) tried in turn, each 1.4x the last
     n = max(2, math.ceil(guess * rate))
     while n / rate <= cap:
-        found = None
+        sizes.append(n)
+        n = max(n + 1, math.ceil(n * 1.4))
+    t0_new = float(new.t[0])
+
+    def fades(n: int) -> list[tuple[float, float, float, int]]:
+        """(t_new, duration, slow, entry) of each slow-down at `n` ticks: the new loop is
+        started so that it arrives on its sample grid."""
+        out = []
         for slow in SLOW_DOWNS:
-            # the new loop is entered on its sample grid: start it so it arrives on a sample
             lag_ticks = round(slow * n / rate * BUMP_AREA * rate)
             entry = entry0 + n - lag_ticks
-            t_new = float(new.t[0]) + entry / rate - (n / rate - slow * n / rate * BUMP_AREA)
-            fade = Crossfade(old_timing, t_k, new_timing, t_new, n / rate, slow)
-            # a coarse look first (every COARSE-th tick); the full samples only for a likely n
-            if _peaks_ok(fade.evaluate(_coarse(n, rate)), limits):
-                found = fade, entry
-                break
-        if found is None:
-            n = max(n + 1, math.ceil(n * 1.4))
+            t_new = t0_new + entry / rate - (n / rate - slow * n / rate * BUMP_AREA)
+            out.append((t_new, n / rate, slow, entry))
+        return out
+
+    # a rough look (every ROUGH-th coarse time) at every length and slow-down in one
+    # vectorised evaluation; the coarse look (every COARSE seconds, a superset of those
+    # times) only where that passed, the full samples only for a likely length
+    if not sizes:
+        return None
+    todo = [(n, f) for n in sizes for f in fades(n)]
+    rough = Crossfade.evaluate_many(old_timing, t_k, new_timing, [f[:3] for _, f in todo],
+                                    [_coarse(n, rate, ROUGH) for n, _ in todo])
+    likely = {(n, f[2]) for (n, f), look in zip(todo, rough, strict=True)
+              if _peaks_ok(look, limits)}
+    for n in sizes:
+        tries = [f for f in fades(n) if (n, f[2]) in likely]
+        if not tries:
             continue
-        fade, entry = found
+        looks = Crossfade.evaluate_many(old_timing, t_k, new_timing, [f[:3] for f in tries],
+                                        [_coarse(n, rate) for _ in tries])
+        passing = [f for f, look in zip(tries, looks, strict=True) if _peaks_ok(look, limits)]
+        if not passing:
+            continue
+        t_new, duration, slow, entry = passing[0]
+        fade = Crossfade(old_timing, t_k, new_timing, t_new, duration, slow)
         samples = fade.evaluate(np.arange(n) / rate)
-        if _peaks_ok(samples, limits):
-            if new.closed:
-                entry %= len(new)
-            after = _samples_at(new, [entry, entry + 1, entry + 2]) if new.closed else (
-                _samples_at(new, list(range(entry, min(entry + 3, len(new)))))
-            )
-            if _joined_ok(before, samples, after, rate, fade, limits):
-                q = quat.align_signs(samples[0])
-                t = np.arange(n) / rate
-                traj = Trajectory(t, q, samples[1], samples[2], samples[3], rate, False,
-                                  source=fade)
-                return traj, entry
-        n = max(n + 1, math.ceil(n * 1.4))
+        if not _peaks_ok(samples, limits):
+            continue
+        if new.closed:
+            entry %= len(new)
+        after = _samples_at(new, [entry, entry + 1, entry + 2]) if new.closed else (
+            _samples_at(new, list(range(entry, min(entry + 3, len(new)))))
+        )
+        if _joined_ok(before, samples, after, rate, fade, limits):
+            q = quat.align_signs(samples[0])
+            t = np.arange(n) / rate
+            traj = Trajectory(t, q, samples[1], samples[2], samples[3], rate, False,
+                              source=fade)
+            return traj, entry
     return None
 
 
@@ -610,6 +636,7 @@ def plan_switch(
     count = SWITCH_TICKS_SAME if same else SWITCH_TICKS_CROSSFADE
     # the first tick first; then later ones: a join that exists from some point of the old
     # loop is found whatever tick the switch was first asked for
+    first: list[int] | None = None  # the entry phases tried from `index`
     for k in _switch_ticks(old, index, search, count):
         if not _can_start(old, k, both):
             continue  # the old loop is over the stricter limits here: no join starts at k
@@ -620,13 +647,17 @@ def plan_switch(
                 return Switch(traj, k, entry, float(new.t[entry]), "direct", both)
             continue
         t_k = float(old.t[0]) + k / old.rate
-        for entry0 in _candidates(old, old_timing, t_k, new, new_timing, phase, both):
+        picked = _candidates(old, old_timing, t_k, new, new_timing, phase, both)
+        if k == index:
+            first = picked  # the stop below enters the same phase
+        for entry0 in picked:
             found = _direct(old, old_timing, k, new, new_timing, entry0, both)
             if found is not None:
                 traj, entry = found
                 return Switch(traj, k, entry, float(new.t[entry]), "direct", both)
-    t_k = float(old.t[0]) + index / old.rate
-    candidates = _candidates(old, old_timing, t_k, new, new_timing, phase, both)
+    if first is None:
+        t_k = float(old.t[0]) + index / old.rate
+        first = _candidates(old, old_timing, t_k, new, new_timing, phase, both)
     if not allow_stop:
         raise LimitError(
             "no direct join into the new trajectory within the stricter limits "
@@ -634,7 +665,7 @@ def plan_switch(
             f"rad/s^2) was found within {MAX_JOIN:g} s from any switch tick in the next "
             f"{search:g} s"
         )
-    entry = candidates[0]
+    entry = first[0]
     try:
         traj, used = _via_stop(old, index, new, new_timing, entry, old_limits, new_limits, both)
     except LimitError as exc:
