@@ -439,7 +439,7 @@ class _Live:
         self.planner = LivePlanner(driver, plan, synchronous=bool(args.fast),
                                    on_event=self.event, process=not args.fast)
         self.watcher = FileWatcher(self.path)
-        self.every = max(1, round(rate * 0.1))  # look at the file every 0.1 s of stream time
+        self.every = max(1, round(rate * 0.01))  # look at the file every 10 ms of stream time
         self.tty = out.isatty()
         self.progress = progress  # the run's progress line, fed every tick
         self.refused = 0
@@ -456,7 +456,7 @@ class _Live:
             self.missed_planning += round(gap / self.period) - 1
         if info.tick % self.every == 0 and self.watcher.check():
             label = f"{self.path.name} #{self.watcher.changes}"
-            self.planner.submit(Edit(label, payload=self.path))
+            self.planner.submit(Edit(label, payload=self.path, edited=self.watcher.edited_at))
             with self.lock:
                 start = "\r\x1b[K" if self.tty else ""
                 self.out.write(f"{start}{self.path} changed: planning {label}\n")

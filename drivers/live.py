@@ -66,6 +66,7 @@ from trajgen.trajectory import Trajectory
 __all__ = [
     "DEFAULT_LEAD",
     "LIVE_MARGIN",
+    "STAGES",
     "Edit",
     "KeyframePlanner",
     "LivePlanner",
@@ -84,6 +85,11 @@ _log = logging.getLogger(__name__)
 DEFAULT_LEAD = 0.05
 #: The longest look-ahead asked for after switches that arrived too late (s).
 MAX_LEAD = 5.0
+#: The steps of an edit that :attr:`SwitchRecord.stages` times, in order (a transition
+#: planned again, after one that would have arrived late, adds its steps as "... (again)").
+STAGES = ("edit", "submitted", "read", "job sent", "worker start", "loop planned",
+          "loop checked", "transition planned", "transition checked", "result received",
+          "order ready", "switch tick due", "first transition sample")
 
 #: ``plan(payload) -> (trajectory, limits)``: how an edit's payload (e.g. keyframes) is planned.
 PlanFunction = Callable[[Any], tuple[Trajectory, Limits]]
@@ -126,6 +132,9 @@ class Edit:
         Anything the planner's `plan` function turns into ``(trajectory, limits)`` (keyframes).
     phase : {"auto", "nearest", "same"}
         How the entry phase is chosen (:mod:`trajgen.timing.switch`).
+    edited : float, optional
+        When the edit was made (``time.perf_counter()``; e.g. a file's modification time),
+        if before it was submitted: the edit's latency is measured from there.
     """
 
     label: str
@@ -133,6 +142,7 @@ class Edit:
     limits: Limits | None = None
     payload: Any = None
     phase: PhaseChoice = "auto"
+    edited: float | None = None
 
     def __post_init__(self) -> None:
         if (self.trajectory is None) == (self.payload is None):
@@ -174,6 +184,8 @@ class SwitchOrder:
     submitted: float
     planning: float
     transition_planning: float
+    stamps: tuple[tuple[str, float], ...] = ()
+    cpu: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -197,6 +209,11 @@ class SwitchRecord:
         Compute time of the new loop: spline, timing, samples, verification, pre-flight (s).
     transition_planning : float
         Compute time of the transition and its pre-flight (s).
+    stages : tuple of (str, float)
+        When each step of the edit ended, in seconds after the edit (:data:`STAGES`).
+    cpu : tuple of float
+        CPU time (s) of the new loop and of the transition (with their pre-flight) where they
+        were planned.
     """
 
     time: float
@@ -208,6 +225,8 @@ class SwitchRecord:
     edit_to_transition: float
     planning: float
     transition_planning: float
+    stages: tuple[tuple[str, float], ...] = ()
+    cpu: tuple[float, float] = (0.0, 0.0)
 
     @staticmethod
     def lines(plan: str, switches: tuple[SwitchRecord, ...], samples: int) -> list[str]:
@@ -248,6 +267,8 @@ class _Ready:
     phase: PhaseChoice
     submitted: float
     planning: float
+    stamps: list[tuple[str, float]]
+    cpu: float
 
 
 @dataclass
@@ -328,6 +349,7 @@ class LivePlanner:
         self._switches: list[SwitchRecord] = []
         self._refusals: list[Refusal] = []
         self._pending = False  # fast path for poll(): anything to look at?
+        self._submitted = math.nan  # when the last edit was submitted
         self._position: tuple[LoopPosition, float, int] | None = None  # (where, when, seq seen)
         self._switch_interval: float | None = None
         self._runner: PlanningProcess | InlineRunner = PlanningProcess() if process else \
@@ -358,7 +380,9 @@ class LivePlanner:
             if self._state.edit is not None:
                 _log.info("edit %s superseded by %s before planning", self._state.edit[1].label,
                           edit.label)
-            self._state.edit = (self._seq, edit, time.perf_counter())
+            now = time.perf_counter()
+            self._state.edit = (self._seq, edit, now if edit.edited is None else edit.edited)
+            self._submitted = now
             self._pending = True  # poll() now records where the stream is
             self._cond.notify_all()
             return self._seq
@@ -508,6 +532,8 @@ class LivePlanner:
     def switched(self, order: SwitchOrder, at: float) -> SwitchRecord:
         """The streamer sent the first transition sample of `order` at stream time `at`."""
         sw = order.switch
+        now = time.perf_counter()
+        stages = sorted([*order.stamps, ("first transition sample", now)], key=lambda x: x[1])
         record = SwitchRecord(
             time=at,
             old=order.old_label,
@@ -515,9 +541,11 @@ class LivePlanner:
             kind=sw.kind,
             transition_duration=sw.duration,
             phase=sw.phase,
-            edit_to_transition=time.perf_counter() - order.submitted,
+            edit_to_transition=now - order.submitted,
             planning=order.planning,
             transition_planning=order.transition_planning,
+            stages=tuple((name, t - order.submitted) for name, t in stages),
+            cpu=order.cpu,
         )
         self._label = order.label
         self._switches.append(record)
@@ -628,8 +656,10 @@ class LivePlanner:
         if self._start_error is not None:
             raise WorkerDied(self._start_error)
         start = time.perf_counter()
+        stamps = [("edit", submitted), ("submitted", self._submitted)]
         try:
             job, ready = self._loop_job(edit)
+            stamps.append(("read", time.perf_counter()))
             where = self._where(seq)
             check = self._driver.live_check()
         except (TrajgenError, ValueError, TypeError) as exc:
@@ -641,8 +671,10 @@ class LivePlanner:
                                        edit.phase, self._loops,
                                        None if self._synchronous else where[1], self._lead)
         here = time.perf_counter() - start
+        stamps.append(("job sent", time.perf_counter()))
         out: Outcome = self._runner.run(run_edit, job, ready, transition, check)
         start = time.perf_counter()
+        stamps += [*out.stamps, ("result received", start)]
         _log.debug("%s: planned in %.1f ms here + %.1f ms (loop) + %.1f ms (switch at %s) "
                    "there, %.1f ms after the edit", edit.label, here * 1e3, out.loop_seconds * 1e3,
                    out.transition_seconds * 1e3, out.switch and out.switch.index,
@@ -659,7 +691,7 @@ class LivePlanner:
             return
         planning = out.loop_seconds + here + time.perf_counter() - start
         ready_plan = _Ready(seq, edit.label, out.trajectory, out.limits, edit.phase, submitted,
-                            planning)
+                            planning, stamps, out.loop_cpu)
         with self._cond:
             if self._state.edit is not None:
                 return  # superseded while planning: the newer edit is next
@@ -667,10 +699,10 @@ class LivePlanner:
             if where is not None:
                 self._state.asked = seq  # its transition is planned already: poll() waits
         if where is not None:
-            self._order(ready_plan, out, where[0], self._label, check)
+            self._order(ready_plan, out, where[0], self._label, check, stamps)
 
     def _order(self, ready: _Ready, out: Outcome, pos: LoopPosition, old_label: str,
-               check: Any) -> None:
+               check: Any, stamps: list[tuple[str, float]]) -> None:
         """Turn a planned transition into the order poll() hands the streamer."""
         start = time.perf_counter()
         if out.refused is not None:
@@ -701,6 +733,8 @@ class LivePlanner:
             submitted=ready.submitted,
             planning=ready.planning,
             transition_planning=out.transition_seconds + time.perf_counter() - start,
+            stamps=(*stamps, ("order ready", time.perf_counter())),
+            cpu=(ready.cpu, out.transition_cpu),
         )
         with self._cond:
             if self._state.ready is ready and self._state.edit is None:
@@ -719,9 +753,13 @@ class LivePlanner:
         lead = self._lead if self._synchronous else max(self._lead, 2.0 * ready.planning + 0.02)
         job = TransitionJob(pos.trajectory, req.index, pos.limits, ready.phase,
                             req.loops, None if self._synchronous else req.since, lead)
+        sent = time.perf_counter()
         out: Outcome = self._runner.run(run_transition, ready.trajectory, ready.limits, job,
                                         check)
-        self._order(ready, out, pos, req.old_label, check)
+        again = [("transition asked", req.since), ("job sent", sent), *out.stamps,
+                 ("result received", time.perf_counter())]
+        stamps = [*ready.stamps, *((f"{name} (again)", t) for name, t in again)]
+        self._order(ready, out, pos, req.old_label, check, stamps)
 
 
 def _pickles(obj: object) -> bool:

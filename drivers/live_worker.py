@@ -124,6 +124,15 @@ class Outcome:
         Why the edit was refused (None: it was not).
     stage : {"loop", "transition"}
         What the refusal is about.
+    stamps : tuple of (str, float)
+        When each step ended in the worker (``time.perf_counter()``, the same clock in every
+        process of the host): ``"worker start"``, ``"loop planned"``, ``"loop checked"``,
+        ``"transition planned"``, ``"transition checked"`` (the last attempt's) and
+        ``"switch tick due"`` (when the switch's first sample is due, for a real-time stream).
+    loop_cpu, transition_cpu : float
+        CPU time of the worker (``time.process_time()``) for the loop and the transition (s).
+    attempts : int
+        Transitions planned (more than 1: the first would have arrived too late).
     """
 
     trajectory: Trajectory | None = None
@@ -134,6 +143,10 @@ class Outcome:
     transition_seconds: float = 0.0
     refused: str | None = None
     stage: str = "loop"
+    stamps: tuple[tuple[str, float], ...] = ()
+    loop_cpu: float = 0.0
+    transition_cpu: float = 0.0
+    attempts: int = 0
 
 
 def _reason(exc: BaseException) -> str:
@@ -153,48 +166,66 @@ def run_edit(
     Runs in the planning process (or inline). Never raises: anything that goes wrong is an
     :class:`Outcome` with `refused` set.
     """
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
+    stamps = [("worker start", start)]
     try:
         if job is not None:
             traj, limits = job()
         else:
             assert ready is not None
             traj, limits = ready
+        stamps.append(("loop planned", time.perf_counter()))
         if check is not None:
             check(traj)
+        stamps.append(("loop checked", time.perf_counter()))
     except Exception as exc:  # returned, never raised into the streaming process
-        return Outcome(refused=_reason(exc), loop_seconds=time.perf_counter() - start)
+        return Outcome(refused=_reason(exc), loop_seconds=time.perf_counter() - start,
+                       stamps=tuple(stamps), loop_cpu=time.process_time() - cpu)
     loop_seconds = time.perf_counter() - start
+    loop_cpu = time.process_time() - cpu
     if transition is None:
-        return Outcome(traj, limits, loop_seconds)
+        return Outcome(traj, limits, loop_seconds, stamps=tuple(stamps), loop_cpu=loop_cpu)
     if transition.since is not None:
-        # a transition costs about what the loop did (more for a long crossfade): ask far
-        # enough ahead for it the first time rather than plan it twice. (In virtual time the
-        # stream waits: the switch tick is `lead` ahead, whatever the compute took.)
-        lead = max(transition.lead, LOOP_TO_TRANSITION * loop_seconds + DELIVERY)
+        # ask far enough ahead for the transition the first time rather than plan it twice:
+        # as long as the slowest of the last transitions planned here took, else about what
+        # the loop did. (In virtual time the stream waits: the switch tick is `lead` ahead,
+        # whatever the compute took.)
+        guess = max(_RECENT) if _RECENT else LOOP_TO_TRANSITION * loop_seconds
+        lead = max(transition.lead, AHEAD * guess + DELIVERY)
         transition = replace(transition, lead=lead)
-    return _transition(traj, limits, loop_seconds, transition, check)
+    return _transition(traj, limits, loop_seconds, transition, check, stamps, loop_cpu)
 
 
 def run_transition(
     traj: Trajectory, limits: Limits, transition: TransitionJob, check: Check | None
 ) -> Outcome:
     """The switch into an already planned loop (a switch that arrived late is asked again)."""
-    return _transition(traj, limits, 0.0, transition, check)
+    return _transition(traj, limits, 0.0, transition, check,
+                       [("worker start", time.perf_counter())], 0.0)
+
+
+#: Wall times (s) of the last transitions planned in this process (the next lead's guess).
+_RECENT: list[float] = []
+#: How much longer than the slowest recent transition the switch tick is first asked for.
+AHEAD = 1.25
 
 
 def _transition(traj: Trajectory, limits: Limits, loop_seconds: float, job: TransitionJob,
-                check: Check | None) -> Outcome:
-    start = time.perf_counter()
+                check: Check | None, stamps: list[tuple[str, float]],
+                loop_cpu: float) -> Outcome:
+    start, cpu = time.perf_counter(), time.process_time()
     old = job.old
     lead = job.lead
+    attempts = 0
     for _ in range(RETRIES + 1):
         index = replace(job, lead=lead).switch_index()
-        if not old.closed and index >= len(old):
-            return Outcome(traj, limits, loop_seconds)  # the open trajectory ends first
+        if not old.closed and index >= len(old):  # the open trajectory ends first
+            return Outcome(traj, limits, loop_seconds, stamps=tuple(stamps), loop_cpu=loop_cpu)
         t0 = time.perf_counter()
+        attempts += 1
         try:
             sw = plan_switch(old, index, traj, job.old_limits, limits, phase=job.phase)
+            planned = time.perf_counter()
             if check is not None:
                 check(sw.transition)
             final_stop = None
@@ -204,15 +235,25 @@ def _transition(traj: Trajectory, limits: Limits, loop_seconds: float, job: Tran
                     check(final_stop)
         except Exception as exc:
             return Outcome(traj, limits, loop_seconds, refused=_reason(exc), stage="transition",
-                           transition_seconds=time.perf_counter() - start)
+                           transition_seconds=time.perf_counter() - start, stamps=tuple(stamps),
+                           loop_cpu=loop_cpu, transition_cpu=time.process_time() - cpu,
+                           attempts=attempts)
+        took = time.perf_counter() - t0
+        _RECENT[:] = [*_RECENT[-2:], took]
         if job.since is None:
             break
         # where the stream will be when the streaming process has the order
         due = job.since + (sw.index - job.index) / old.rate
         if time.perf_counter() + DELIVERY < due:
             break
-        lead = 2.0 * (time.perf_counter() - t0) + DELIVERY  # too late: from further ahead
-    return Outcome(traj, limits, loop_seconds, sw, final_stop, time.perf_counter() - start)
+        lead = 2.0 * took + DELIVERY  # too late: from further ahead
+    done = time.perf_counter()
+    marks = [*stamps, ("transition planned", planned), ("transition checked", done)]
+    if job.since is not None:
+        marks.append(("switch tick due", due))
+    return Outcome(traj, limits, loop_seconds, sw, final_stop, done - start, stamps=tuple(marks),
+                   loop_cpu=loop_cpu, transition_cpu=time.process_time() - cpu,
+                   attempts=attempts)
 
 
 #: Niceness added to the planning process: on a host with fewer free cores than busy

@@ -2,17 +2,18 @@
 
 :class:`FileWatcher` compares the file's inode, modification time and size each time it is
 checked; it has no thread and never sleeps: the caller checks it (``trajgen run --watch``
-does, every tenth of a second of stream time, from the streamer's tick callback; a ``stat``
-costs microseconds). An editor that saves by writing a temporary file and renaming it over
-the original gives the path a new inode: seen. One that truncates and rewrites in place
-changes the modification time and size: seen, once the file has stopped changing for
-`settle` consecutive checks, so a half-written file is not read. A file that is missing for
-a moment (between an editor's unlink and rename) is waited for.
+does, every 10 ms of stream time, from the streamer's tick callback; a ``stat`` costs
+microseconds, and a save is then seen 10-20 ms after it). An editor that saves by writing a
+temporary file and renaming it over the original gives the path a new inode: seen. One that
+truncates and rewrites in place changes the modification time and size: seen, once the file
+has stopped changing for `settle` consecutive checks, so a half-written file is not read. A
+file that is missing for a moment (between an editor's unlink and rename) is waited for.
 """
 
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 __all__ = ["FileWatcher"]
@@ -41,11 +42,21 @@ class FileWatcher:
         self._candidate = self._reported
         self._seen = 0
         self._changes = 0
+        self._checked = time.perf_counter()  # the last check
+        self._unseen = self._checked  # the last check that did not see the candidate yet
+        self._edited = self._first = self._checked
 
     @property
     def path(self) -> Path:
         """The watched file."""
         return self._path
+
+    @property
+    def edited_at(self) -> float:
+        """When the change last reported was made (``time.perf_counter()``): the file's
+        modification time, put between the last check that did not see it and the first that
+        did (an mtime an editor or a copy set to the past says nothing about the save)."""
+        return self._edited
 
     @property
     def changes(self) -> int:
@@ -65,11 +76,13 @@ class FileWatcher:
         Returns True once per change; a file that vanished is not a change (it is waited for).
         """
         sig = self._signature()
+        before, self._checked = self._checked, time.perf_counter()
         if sig is None or sig == self._reported:
             self._candidate, self._seen = sig, 0
             return False
         if sig != self._candidate:
             self._candidate, self._seen = sig, 1
+            self._unseen, self._first = before, self._checked
         else:
             self._seen += 1
         if self._seen < self._settle:
@@ -77,4 +90,7 @@ class FileWatcher:
         self._reported = sig
         self._seen = 0
         self._changes += 1
+        # the mtime (wall clock) on the perf_counter clock, within when it can have happened
+        mtime = self._checked - (time.time() - sig[2] * 1e-9)
+        self._edited = min(max(mtime, self._unseen), self._first)
         return True

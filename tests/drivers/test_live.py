@@ -13,7 +13,14 @@ from live_plans import Die
 from scipy.spatial.transform import Rotation
 from trajgen.drivers import FakeClock, Streamer, TickInfo
 from trajgen.drivers.base import Driver
-from trajgen.drivers.live import Edit, LivePlanner, Refusal, SwitchRecord, keyframe_planner
+from trajgen.drivers.live import (
+    STAGES,
+    Edit,
+    LivePlanner,
+    Refusal,
+    SwitchRecord,
+    keyframe_planner,
+)
 from trajgen.sim.dynamixel.driver import SimPanTiltDriver
 from trajgen.sim.ur.driver import SimArmDriver
 
@@ -321,6 +328,15 @@ def test_planning_runs_in_another_process_and_its_death_is_a_refusal() -> None:
     # the old loop went on; the next edit was planned by a new process and switched to
     assert [s.new for s in report.switches] == ["moved"]
     assert pids[1] is not None and pids[1] not in (pids[0], os.getpid())
+    # the edit's steps, timed from it in this process and in the planning process
+    (record,) = report.switches
+    names = [name for name, _ in record.stages]
+    assert names[0] == "edit" and names[-1] == "first transition sample"
+    assert {"read", "job sent", "worker start", "loop planned", "transition checked",
+            "result received", "order ready"} <= set(names) <= set(STAGES)
+    times = [t for _, t in record.stages]
+    assert times == sorted(times) and times[-1] == pytest.approx(record.edit_to_transition)
+    assert record.cpu[0] > 0.0 and record.cpu[1] > 0.0
     assert device.violations == 0
     q = np.array([i.sample.quat_xyzw for i in ticks])
     steps = (Rotation.from_quat(q[1:]) * Rotation.from_quat(q[:-1]).inv()).magnitude()

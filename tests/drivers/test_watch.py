@@ -35,6 +35,22 @@ def test_an_atomic_save_is_seen_once(tmp_path: Path) -> None:
     assert not watcher.check() and watcher.changes == 1
 
 
+def test_the_edit_time_is_the_saves_within_the_checks_around_it(tmp_path: Path) -> None:
+    path = tmp_path / "keys.yaml"
+    path.write_text("a")
+    watcher = FileWatcher(path, settle=1)
+    assert not watcher.check()
+    before = time.perf_counter()
+    atomic_save(path, "b")
+    after = time.perf_counter()
+    assert watcher.check()
+    # the file's mtime (a coarse clock) put on perf_counter's, between the two checks
+    assert before - 0.02 <= watcher.edited_at <= time.perf_counter()
+    os.utime(path, (0, 0))  # an mtime in the past (a copy that kept it): the checks bound it
+    assert watcher.check()
+    assert watcher.edited_at >= after
+
+
 def test_an_in_place_rewrite_is_reported_once_it_has_settled(tmp_path: Path) -> None:
     path = tmp_path / "keys.yaml"
     path.write_text("a")

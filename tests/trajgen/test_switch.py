@@ -235,3 +235,18 @@ def test_a_same_path_timing_change_joins_directly_from_every_tick(change: str) -
         s_dense = np.linspace(*path.domain, 4001)
         nearest = quat.relative_angle(q[:, None, :], path.quat_xyzw(s_dense)[None, ::4, :])
         assert float(np.max(np.min(nearest, axis=1))) < 0.02
+
+
+def test_many_crossfades_evaluated_at_once_are_each_one_evaluated_alone() -> None:
+    from trajgen.timing.blends import Crossfade
+
+    k = keys(6, 11)
+    old, new = loop(k, LIM), loop(moved(k, 12), LIM)
+    assert old.timing is not None and new.timing is not None
+    fades = [(0.4, 0.5, 0.0), (1.3, 0.8, 0.2), (2.0, 1.9, 0.4)]
+    taus = [np.arange(0.0, f[1], 0.013) for f in fades]
+    many = Crossfade.evaluate_many(old.timing, 0.7, new.timing, fades, taus)
+    for (t_new, duration, slow), tau, got in zip(fades, taus, many, strict=True):
+        alone = Crossfade(old.timing, 0.7, new.timing, t_new, duration, slow).evaluate(tau)
+        for x, y in zip(alone, got, strict=True):
+            np.testing.assert_array_equal(x, y)
