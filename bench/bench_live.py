@@ -10,10 +10,12 @@ save) and the transition (:func:`trajgen.timing.switch.plan_switch` from a movin
 the edited loop), against today's way of changing a loop, a stop on the old path plus a
 lead-in into the new loop (``Trajectory.stop_from`` + ``lead_in``).
 
-Part 2 (real time): ``sim-pan-tilt`` at 500 Hz on the real clock with a :class:`LivePlanner`
-(worker thread); `--edits` edits of the 8 keys are submitted while it runs. Reported: time
-from each edit to its first transition sample, ticks missed while the worker was planning,
-and ticks missed in the whole run.
+Part 2 (real time): ``sim-pan-tilt`` at 500 Hz (and 100 Hz) on the real clock with a
+:class:`LivePlanner` (planning process at each ``--nice``, or a worker thread); `--edits`
+edits of the 8 keys are submitted while it runs. Reported: time from each edit to its first
+transition sample and where it went (the record's stages), the planning compute (CPU in the
+planning process), ticks missed while the planner was busy and while it was not, and in the
+whole run. Every figure comes with CPU time (``time.process_time``) and the load average.
 
 The markdown table is printed and written to ``bench/results_live.md``.
 """
@@ -34,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 from trajgen.drivers import RealClock, Streamer, TickInfo
-from trajgen.drivers.live import LIVE_MARGIN, Edit, LivePlanner
+from trajgen.drivers.live import LIVE_MARGIN, Edit, LivePlanner, SwitchRecord
 from trajgen.sim.dynamixel.driver import SimPanTiltDriver
 
 from trajgen.limits import Limits
@@ -150,12 +152,37 @@ class PanTiltPlan:
         return plan(keys, "catmull-rom", self.lim, self.rate), self.lim
 
 
-def realtime(edits: int, rate: float, process: bool) -> list[str]:
+#: Stages shown in the "where the time goes" table (ms after the edit).
+SHOWN = ("read", "job sent", "worker start", "loop planned", "loop checked",
+         "transition planned", "transition checked", "result received", "order ready",
+         "switch tick due", "first transition sample")
+
+SUMMARY: list[str] = []  # the figures of item 2, one line per real-time run
+STAGE_ROWS: list[str] = []
+
+
+def _med_max(values: list[float]) -> str:
+    if not values:
+        return "-"
+    return f"{statistics.median(values):.1f} / {max(values):.1f}"
+
+
+def stage_row(name: str, records: tuple[SwitchRecord, ...]) -> str:
+    cells = []
+    for stage in SHOWN:
+        got = [dict(r.stages).get(stage) for r in records]
+        vals = [v * 1e3 for v in got if v is not None]
+        cells.append(f"{statistics.median(vals):.1f}" if vals else "-")
+    again = sum(any(n.endswith("(again)") for n, _ in r.stages) for r in records)
+    return f"| {name} | " + " | ".join(cells) + f" | {again} |"
+
+
+def realtime(edits: int, rate: float, process: bool, nice: int = 5) -> list[str]:
     lim = Limits(0.5, 1.0)
     with SimPanTiltDriver(limits=lim, rate=rate) as arm:
         k = pan_tilt_keys(5)
         traj = plan(k, "catmull-rom", lim, rate)
-        planner = LivePlanner(arm, PanTiltPlan(lim, rate), process=process)
+        planner = LivePlanner(arm, PanTiltPlan(lim, rate), process=process, nice=nice)
         stop = threading.Event()
         period = 1.0 / rate
         state: dict[str, float] = {"missed_planning": 0, "last": math.inf, "missed_idle": 0,
@@ -187,13 +214,18 @@ def realtime(edits: int, rate: float, process: bool) -> list[str]:
 
         streamer = Streamer(arm, traj, lim, clock=RealClock(), loops=None, stop_event=stop,
                             on_tick=on_tick, live=planner, label="start")
+        load = os.getloadavg()[0]
+        cpu0 = time.process_time()
         with planner:
             report = streamer.run()
-    where = "worker process" if process else "worker thread (same process)"
-    rows = [f"| **{rate:g} Hz, {where}** | | | | | |"]
+        cpu_run = time.process_time() - cpu0
+        load = max(load, os.getloadavg()[0])
+    where = f"planning process (nice +{nice})" if process else "worker thread (same process)"
+    rows = [f"| **{rate:g} Hz, {where}, load average {load:.1f}** | | | | | |"]
     for record in report.switches:
         rows.append(f"| {record.new} | {record.kind} | {record.edit_to_transition * 1e3:.1f} | "
-                    f"{record.planning * 1e3:.1f} | {record.transition_planning * 1e3:.1f} | "
+                    f"{record.planning * 1e3:.1f} ({record.cpu[0] * 1e3:.1f} CPU) | "
+                    f"{record.transition_planning * 1e3:.1f} ({record.cpu[1] * 1e3:.1f} CPU) | "
                     f"{record.transition_duration:.3f} |")
     for refusal in planner.refusals:
         rows.append(f"| {refusal.label} | refused: {refusal.reason} | | | | |")
@@ -209,8 +241,21 @@ def realtime(edits: int, rate: float, process: bool) -> list[str]:
                 "in the "
                 f"whole run: {report.missed_deadlines} of {report.samples_sent} "
                 f"(lateness p99 {report.lateness_p99 * 1e3:.2f} ms, max "
-                f"{report.lateness_max * 1e3:.1f} ms); host pauses resumed: {report.resumes} | | | "
-                "| | |")
+                f"{report.lateness_max * 1e3:.1f} ms); host pauses resumed: {report.resumes}; "
+                f"CPU of the streaming process {cpu_run:.1f} s in "
+                f"{report.samples_sent / rate:.1f} s | | | | | |")
+    recs = report.switches
+    name = f"{rate:g} Hz, {where}"
+    STAGE_ROWS.append(stage_row(name, recs))
+    SUMMARY.append(
+        f"| {name} | {load:.1f} | {len(recs)} of {edits} "
+        f"({sum(r.kind == 'direct' for r in recs)} direct) | "
+        f"{_med_max([r.edit_to_transition * 1e3 for r in recs])} | "
+        f"{state['missed_planning']:.0f} in {state['busy_s']:.2f} s ({busy_rate:.1f}/s) vs "
+        f"{idle_rate:.1f}/s not planning | "
+        f"{_med_max([r.cpu[0] * 1e3 for r in recs])} | "
+        f"{_med_max([r.cpu[1] * 1e3 for r in recs])} | "
+        f"{_med_max([(r.cpu[0] + r.cpu[1]) * 1e3 for r in recs])} |")
     return rows
 
 
@@ -223,6 +268,8 @@ def main() -> None:
                     help="sys.setswitchinterval for the real-time part (s)")
     ap.add_argument("--where", nargs="+", default=["process", "thread"],
                     choices=["process", "thread"], help="where the live planner plans")
+    ap.add_argument("--nice", type=int, nargs="+", default=[5],
+                    help="niceness added to the planning process (one run each)")
     args = ap.parse_args()
     if args.switch_interval is not None:
         sys.setswitchinterval(args.switch_interval)
@@ -246,7 +293,25 @@ def main() -> None:
         "transition + pre-flight (ms) | transition (s) |",
         "|---|---|---|---|---|---|",
         *[row for rate in args.rates for where in args.where
-          for row in realtime(args.edits, rate, where == "process")],
+          for nice in (args.nice if where == "process" else [0])
+          for row in realtime(args.edits, rate, where == "process", nice)],
+    ]
+    lines[lines.index("## real time: sim-pan-tilt, 8 keys (Catmull-Rom), edits of about 2 "
+                      "degrees per key"):0] = [
+        "## the three figures of item 2 (median / worst over the edits)",
+        "",
+        "| run | load average | switched | edit to first transition sample (ms) | ticks "
+        "missed while planning | loop CPU (ms) | transition CPU (ms) | planning CPU, both "
+        "(ms) |",
+        "|---|---|---|---|---|---|---|---|",
+        *SUMMARY,
+        "",
+        "## where the time goes: ms after the edit (median over the edits)",
+        "",
+        "| run | " + " | ".join(SHOWN) + " | planned again |",
+        "|---|" + "---|" * (len(SHOWN) + 1),
+        *STAGE_ROWS,
+        "",
     ]
     text = "\n".join(lines) + "\n"
     print(text)

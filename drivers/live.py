@@ -49,6 +49,7 @@ from scipy.spatial.transform import Rotation
 from trajgen.drivers.base import Driver, TrajectoryLike
 from trajgen.drivers.live_keys import LIVE_MARGIN, KeyframePlanner, keyframe_planner
 from trajgen.drivers.live_worker import (
+    WORKER_NICE,
     InlineRunner,
     Outcome,
     PlanningProcess,
@@ -320,6 +321,9 @@ class LivePlanner:
         Plan in a worker process (default True): planning then never holds the streaming
         process's interpreter lock. It is started here and :meth:`attach` waits until it is
         ready, so its start-up is not part of any edit. False plans in the planner's thread.
+    nice : int, optional
+        Added to the planning process's niceness (default
+        :data:`~trajgen.drivers.live_worker.WORKER_NICE`: the stream gets the CPU first).
     """
 
     def __init__(
@@ -331,6 +335,7 @@ class LivePlanner:
         synchronous: bool = False,
         on_event: Callable[[SwitchRecord | Refusal], None] | None = None,
         process: bool = True,
+        nice: int = WORKER_NICE,
     ) -> None:
         if not isinstance(driver, Driver):
             raise TypeError(f"driver must be a drivers.Driver, got {type(driver).__name__}")
@@ -352,7 +357,7 @@ class LivePlanner:
         self._submitted = math.nan  # when the last edit was submitted
         self._position: tuple[LoopPosition, float, int] | None = None  # (where, when, seq seen)
         self._switch_interval: float | None = None
-        self._runner: PlanningProcess | InlineRunner = PlanningProcess() if process else \
+        self._runner: PlanningProcess | InlineRunner = PlanningProcess(nice) if process else \
             InlineRunner()
         self._ship_plan = process and plan is not None and not hasattr(plan, "prepare") and \
             _pickles(plan)

@@ -3,7 +3,7 @@
 A worker thread of the streaming process still shares its interpreter lock: while it plans
 (spline, timing, samples, verification, the transition), the streaming thread waits for the
 lock at every tick, and at 500 Hz it misses ticks. :class:`PlanningProcess` runs the planning
-in one worker process of a ``forkserver`` (or ``spawn``) pool, started (and warmed up: the
+in one worker process (``forkserver``, or ``spawn``), started (and warmed up: the
 planning modules imported) before the stream starts, so neither its start-up nor its compute
 is on the streaming loop. The streaming process only pickles the job (keyframes, limits, the
 running loop) and unpickles the result (arrays).
@@ -21,13 +21,14 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import pickle
 import signal
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
-from multiprocessing.context import BaseContext
+from multiprocessing.connection import Connection
+from multiprocessing.context import ForkServerContext, SpawnContext
+from multiprocessing.process import BaseProcess
 from typing import Any, TypeVar
 
 from trajgen.drivers.base import TrajectoryLike
@@ -38,6 +39,7 @@ from trajgen.timing.switch import PhaseChoice, Switch, plan_switch
 from trajgen.trajectory import Trajectory
 
 __all__ = [
+    "WORKER_NICE",
     "InlineRunner",
     "LoopJob",
     "Outcome",
@@ -261,14 +263,14 @@ def _transition(traj: Trajectory, limits: Limits, loop_seconds: float, job: Tran
 WORKER_NICE = 5
 
 
-def _init_worker() -> None:
+def _init_worker(nice: int = WORKER_NICE) -> None:
     """The worker's initializer: a Ctrl-C reaches the whole process group, and the streaming
     process handles it (a stop on path, then it ends the worker): the worker ignores it; and
-    it runs at a lower priority than the stream (:data:`WORKER_NICE`)."""
+    it runs at a lower priority than the stream (`nice` added to its niceness)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(os, "nice"):
+    if hasattr(os, "nice") and nice:
         try:
-            os.nice(WORKER_NICE)
+            os.nice(nice)
         except OSError:
             pass
 
@@ -281,10 +283,11 @@ def _warm_up() -> int:
     return os.getpid()
 
 
-def _context() -> BaseContext:
+def _context() -> ForkServerContext | SpawnContext:
     # never fork: the streaming process has threads (ur_rtde's, the planner's) and sockets
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("forkserver")
+    return multiprocessing.get_context("spawn")
 
 
 class InlineRunner:
@@ -301,25 +304,57 @@ class InlineRunner:
         """Nothing to stop."""
 
 
+def _serve(conn: Connection, nice: int) -> None:
+    """The planning process: run each ``(fn, args)`` received, send back ``(True, result)``
+    or ``(False, exception)``; ``None`` (or the streaming process gone) ends it."""
+    _init_worker(nice)
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        if job is None:
+            return
+        fn, args = job
+        try:
+            answer: tuple[bool, Any] = (True, fn(*args))
+        except Exception as exc:
+            answer = (False, exc)
+        try:
+            conn.send(answer)
+        except (pickle.PicklingError, TypeError, AttributeError) as exc:
+            conn.send((False, RuntimeError(f"the planning process's answer did not pickle: "
+                                           f"{exc}")))
+
+
 class PlanningProcess:
     """One planning worker process (``forkserver``, else ``spawn``), restarted after a death.
 
     :meth:`start` starts and warms up the worker (blocking, about a second); :meth:`run`
-    runs a job there and waits for its result (the waiting thread holds no lock the streaming
-    thread needs).
+    sends it a job through a pipe and waits for its answer there: the job is pickled and the
+    answer unpickled by the calling thread itself (no executor threads to wake in between),
+    which waits holding no lock the streaming thread needs. `nice` is added to the worker's
+    niceness (default :data:`WORKER_NICE`).
     """
 
-    def __init__(self) -> None:
-        self._pool: ProcessPoolExecutor | None = None
+    def __init__(self, nice: int = WORKER_NICE) -> None:
+        self.nice = int(nice)
+        self._proc: BaseProcess | None = None
+        self._conn: Connection | None = None
         self.pid: int | None = None
         self.starts = 0
 
     def start(self) -> None:
         """Start the worker, if it is not running, and wait until it is ready."""
-        if self._pool is not None:
+        if self._proc is not None:
             return
-        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=_context(),
-                                         initializer=_init_worker)
+        ctx = _context()
+        mine, theirs = ctx.Pipe()
+        proc = ctx.Process(target=_serve, args=(theirs, self.nice), daemon=True,
+                           name="trajgen-live-planner")
+        proc.start()
+        theirs.close()  # the worker's end: its death is then an EOF here
+        self._proc, self._conn = proc, mine
         self.starts += 1
         self.pid = self.run(_warm_up)
 
@@ -332,18 +367,35 @@ class PlanningProcess:
             The worker ended before it answered (the next call starts a new one).
         """
         self.start()
-        assert self._pool is not None
+        assert self._conn is not None
         try:
-            return self._pool.submit(fn, *args).result()
-        except BrokenProcessPool as exc:
+            self._conn.send((fn, args))
+            ok, value = self._conn.recv()
+        except (EOFError, OSError) as exc:
             pid = self.pid
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._pool, self.pid = None, None
-            raise WorkerDied(f"the planning process (pid {pid}) died while planning: {exc}") \
-                from None
+            self._discard()
+            reason = str(exc) or type(exc).__name__
+            raise WorkerDied(f"the planning process (pid {pid}) died while planning: "
+                             f"{reason}") from None
+        if not ok:
+            raise value
+        return value  # type: ignore[no-any-return]
+
+    def _discard(self) -> None:
+        if self._conn is not None:
+            self._conn.close()
+        if self._proc is not None:
+            self._proc.join(1.0)
+            if self._proc.is_alive():
+                self._proc.kill()
+                self._proc.join(1.0)
+        self._proc, self._conn, self.pid = None, None, None
 
     def close(self) -> None:
-        """Stop the worker (a job running is finished first)."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        """Stop the worker (after the job it is running, if any: the caller waits for it)."""
+        if self._conn is not None:
+            try:
+                self._conn.send(None)
+            except OSError:
+                pass
+        self._discard()
