@@ -12,9 +12,9 @@ per loop tick with where it is; that call never blocks (unless the planner was m
 1. the planner thread does the cheap part here (reads the file, tightens its limits to the
    device) and takes the stream's position from the next ``poll``;
 2. the planning process plans the new loop (spline, timing, samples, verification), then the
-   transition (:func:`trajgen.timing.switch.plan_switch`) from a switch tick `lead` seconds
-   ahead of *the time the loop is ready* (planned again from further ahead if it would arrive
-   late), and, for a finite run, the final stop of the new loop; and runs the driver's
+   transition (:func:`trajgen.timing.switch.plan_switch`) from a switch tick as far ahead
+   of *the time the loop is ready* as its last transitions took to plan, `lead` at least
+   (planned again from further ahead if it would arrive late), and, for a finite run, the final stop of the new loop; and runs the driver's
    picklable pre-flight (``driver.live_check()``) of each. A driver without one has
    ``driver.check_plan`` called from the planner thread;
 3. ``poll`` returns the :class:`SwitchOrder` on the tick whose sample it replaces; the
@@ -82,8 +82,9 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-#: How far ahead of the running sample a switch is first asked for (s).
-DEFAULT_LEAD = 0.05
+#: How far ahead of the running sample a switch is asked for at least (s); the planning
+#: process adds what planning the transition takes (in real time).
+DEFAULT_LEAD = 0.02
 #: The longest look-ahead asked for after switches that arrived too late (s).
 MAX_LEAD = 5.0
 #: The steps of an edit that :attr:`SwitchRecord.stages` times, in order (a transition
@@ -309,8 +310,9 @@ class LivePlanner:
         runs in the planning process; else ``plan`` and the payload are sent there as they
         are (they must pickle; otherwise they are planned in the planner's thread).
     lead : float, optional
-        Seconds ahead (of the time a transition is planned) a switch is first asked for.
-        Default :data:`DEFAULT_LEAD`.
+        Seconds ahead (of the time a transition is planned) a switch is asked for at least;
+        in real time the planning process adds what its transitions take. Default
+        :data:`DEFAULT_LEAD`.
     synchronous : bool, optional
         Let :meth:`poll` wait for the planner (for virtual-time streams, where waiting costs no
         stream time; never with a real clock). Default False.
@@ -499,10 +501,8 @@ class LivePlanner:
                     s.order = None
                     s.ready = None
                     self._pending = self._anything(s)
-                    # next time ask as far ahead as this transition took to plan, and then some
-                    if not self._synchronous:
-                        self._lead = min(MAX_LEAD,
-                                         max(self._lead0, 2.0 * order.transition_planning))
+                    # the planning process adds what its transitions take to the lead itself
+                    self._lead = self._lead0
                     return order
                 elif position.trajectory is not order.old or order.switch.index < position.index:
                     s.order = None  # too late (or the loop changed): ask again further ahead
@@ -753,11 +753,10 @@ class LivePlanner:
                 return  # obsolete: a newer edit is waiting
         ready, pos = req.ready, req.position
         check = self._driver.live_check()
-        # far enough ahead for the transition to be planned in time (in virtual time the
-        # stream waits for it: then as is)
-        lead = self._lead if self._synchronous else max(self._lead, 2.0 * ready.planning + 0.02)
+        # the planning process asks far enough ahead for the transition to be planned in time
+        # (in virtual time the stream waits for it: `lead` as is)
         job = TransitionJob(pos.trajectory, req.index, pos.limits, ready.phase,
-                            req.loops, None if self._synchronous else req.since, lead)
+                            req.loops, None if self._synchronous else req.since, self._lead)
         sent = time.perf_counter()
         out: Outcome = self._runner.run(run_transition, ready.trajectory, ready.limits, job,
                                         check)

@@ -187,14 +187,7 @@ def run_edit(
     loop_cpu = time.process_time() - cpu
     if transition is None:
         return Outcome(traj, limits, loop_seconds, stamps=tuple(stamps), loop_cpu=loop_cpu)
-    if transition.since is not None:
-        # ask far enough ahead for the transition the first time rather than plan it twice:
-        # as long as the slowest of the last transitions planned here took, else about what
-        # the loop did. (In virtual time the stream waits: the switch tick is `lead` ahead,
-        # whatever the compute took.)
-        guess = max(_RECENT) if _RECENT else LOOP_TO_TRANSITION * loop_seconds
-        lead = max(transition.lead, AHEAD * guess + DELIVERY)
-        transition = replace(transition, lead=lead)
+    transition = _ahead(transition, LOOP_TO_TRANSITION * loop_seconds)
     return _transition(traj, limits, loop_seconds, transition, check, stamps, loop_cpu)
 
 
@@ -202,8 +195,19 @@ def run_transition(
     traj: Trajectory, limits: Limits, transition: TransitionJob, check: Check | None
 ) -> Outcome:
     """The switch into an already planned loop (a switch that arrived late is asked again)."""
-    return _transition(traj, limits, 0.0, transition, check,
+    return _transition(traj, limits, 0.0, _ahead(transition, 0.0), check,
                        [("worker start", time.perf_counter())], 0.0)
+
+
+def _ahead(job: TransitionJob, first_guess: float) -> TransitionJob:
+    """`job` asked far enough ahead for the transition to be planned in time the first time
+    rather than twice: as long as the slowest of the last transitions planned here took
+    (:data:`AHEAD` times), else `first_guess`. (In virtual time the stream waits: the switch
+    tick is `lead` ahead, whatever the compute takes.)"""
+    if job.since is None:
+        return job
+    guess = max(_RECENT) if _RECENT else first_guess
+    return replace(job, lead=max(job.lead, AHEAD * guess + DELIVERY))
 
 
 #: Wall times (s) of the last transitions planned in this process (the next lead's guess).
