@@ -126,6 +126,78 @@ def compute_rows(repeats: int) -> list[str]:
     return rows
 
 
+class Clocked:
+    """CPU time (``time.process_time``) spent in wrapped functions, by name."""
+
+    def __init__(self) -> None:
+        self.cpu: dict[str, float] = {}
+
+    def wrap(self, owner: object, attr: str, name: str) -> None:
+        inner = getattr(owner, attr)
+
+        def timed(*args: object, **kwargs: object) -> object:
+            c0 = time.process_time()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                self.cpu[name] = self.cpu.get(name, 0.0) + time.process_time() - c0
+
+        setattr(owner, attr, timed)
+        self._undo = [*getattr(self, "_undo", []), (owner, attr, inner)]
+
+    def restore(self) -> None:
+        for owner, attr, inner in reversed(getattr(self, "_undo", [])):
+            setattr(owner, attr, inner)
+
+
+def split_rows(repeats: int) -> list[str]:
+    """Where the planning CPU goes (pan-tilt 8 keys at 500 Hz, the real-time part's loops):
+    the loop's spline, retime's solve, its sampling and verification at the rate; the
+    transition's search, its verification, the stop and lead-in (timing core), and the
+    driver's pre-flight."""
+    import importlib
+
+    rt = importlib.import_module("trajgen.timing.retime")  # the package's name is the function
+    sw = importlib.import_module("trajgen.timing.switch")
+
+    lim = Limits(0.5, 1.0)
+    old = plan(pan_tilt_keys(5), "catmull-rom", lim)
+    rows = []
+    with SimPanTiltDriver(limits=lim, rate=RATE) as head:
+        check = head.live_check()
+        for n in range(1, repeats + 1):
+            k = nudged_pan_tilt(5, n)
+            clock = Clocked()
+            clock.wrap(rt, "_verify_at_rate", "sampling + verification at the rate")
+            clock.wrap(sw, "_joined_ok", "transition verification")
+            clock.wrap(sw, "_via_stop", "stop + lead-in")
+            try:
+                c0 = time.process_time()
+                path = CatmullRom(k, closed=True)
+                c1 = time.process_time()
+                timing = retime(path, lim, rate=RATE, margin=LIVE_MARGIN)
+                new = timing.sample(RATE)
+                assert new.verify(lim).ok
+                c2 = time.process_time()
+                check(new)
+                c3 = time.process_time()
+                found = plan_switch(old, len(old) * n // (repeats + 1), new, lim, lim)
+                c4 = time.process_time()
+                check(found.transition)
+                c5 = time.process_time()
+            finally:
+                clock.restore()
+            ver = clock.cpu.get("sampling + verification at the rate", 0.0)
+            tver = clock.cpu.get("transition verification", 0.0)
+            stop = clock.cpu.get("stop + lead-in", 0.0)
+            rows.append(
+                f"| edit {n} | {(c1 - c0) * 1e3:.1f} | {(c2 - c1 - ver) * 1e3:.1f} | "
+                f"{ver * 1e3:.1f} | {(c3 - c2) * 1e3:.1f} | {found.kind} | "
+                f"{(c4 - c3 - tver - stop) * 1e3:.1f} | {tver * 1e3:.1f} | {stop * 1e3:.1f} | "
+                f"{(c5 - c4) * 1e3:.1f} | {(c5 - c0) * 1e3:.1f} |")
+    return rows
+
+
 def pan_tilt_keys(seed: int) -> Rotation:
     """8 camera directions (pan, tilt) of a pan-tilt head, no roll."""
     rng = np.random.default_rng(seed)
@@ -286,6 +358,18 @@ def main() -> None:
         "transition found | today: stop on path + lead-in (ms) |",
         "|---|---|---|---|---|---|",
         *(compute_rows(args.repeats) if args.repeats else []),
+        "",
+        "## where the planning CPU goes: sim-pan-tilt loops, 8 keys (Catmull-Rom), 500 Hz",
+        "",
+        "CPU ms (``time.process_time``), one process; retime's solve and its sampling and "
+        "verification at the rate (trajgen/timing/retime.py, ``_verify_at_rate``) are the "
+        "timing core's, the stop + lead-in too (``stop_from``, ``lead_in``).",
+        "",
+        "| edit | spline | retime: solve | retime: sampling + verification at the rate | "
+        "loop pre-flight | transition | transition search | transition verification | "
+        "stop + lead-in | transition pre-flight | all |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+        *(split_rows(args.repeats) if args.repeats else []),
         "",
         "## real time: sim-pan-tilt, 8 keys (Catmull-Rom), edits of about 2 degrees per key",
         "",

@@ -14,9 +14,10 @@ per loop tick with where it is; that call never blocks (unless the planner was m
 2. the planning process plans the new loop (spline, timing, samples, verification), then the
    transition (:func:`trajgen.timing.switch.plan_switch`) from a switch tick as far ahead
    of *the time the loop is ready* as its last transitions took to plan, `lead` at least
-   (planned again from further ahead if it would arrive late), and, for a finite run, the final stop of the new loop; and runs the driver's
-   picklable pre-flight (``driver.live_check()``) of each. A driver without one has
-   ``driver.check_plan`` called from the planner thread;
+   (planned again from further ahead if it would arrive late), and, for a finite run, the
+   final stop of the new loop; and runs the driver's picklable pre-flight
+   (``driver.live_check()``) of each. A driver without one has ``driver.check_plan`` called
+   from the planner thread;
 3. ``poll`` returns the :class:`SwitchOrder` on the tick whose sample it replaces; the
    streamer sends the transition, then the new loop. A switch that arrived late anyway is
    asked again from further ahead (`lead` doubled, up to :data:`MAX_LEAD`).

@@ -223,15 +223,15 @@ def _candidates(
     angle = quat.relative_angle(new.quat_xyzw, q_k[None, :])
     dw = np.linalg.norm(new.angular_velocity - w_k[None, :], axis=1)
     cost = angle + dw * dw / (2.0 * limits.max_angular_acceleration)
-    order = np.argsort(cost)
     picked: list[int] = []
     apart = max(1, m // 8)  # candidates at least an eighth of the loop apart
-    for i in order:
-        j = int(i)
-        if all(min(abs(j - p), m - abs(j - p)) >= apart for p in picked):
-            picked.append(j)
-        if len(picked) >= CANDIDATES:
-            break
+    free = np.ones(m, dtype=bool)
+    ids = np.arange(m)
+    while len(picked) < CANDIDATES and free.any():
+        j = int(np.argmin(np.where(free, cost, np.inf)))  # the best one left
+        picked.append(j)
+        d = np.abs(ids - j)
+        free &= np.minimum(d, m - d) >= apart
     return picked
 
 
