@@ -13,7 +13,9 @@ import io
 import json
 import logging
 import math
+import os
 import signal
+import statistics
 import threading
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -473,7 +475,9 @@ class _Live:
             else:
                 self.out.write(f"{start}switched {event.old} -> {event.new}: {event.kind}, "
                                f"transition {event.transition_duration:.3f} s; "
-                               f"{event.edit_to_transition * 1e3:.0f} ms from the edit\n")
+                               f"{event.edit_to_transition * 1e3:.0f} ms from the save "
+                               f"(planning CPU {event.cpu[0] * 1e3:.0f} ms loop + "
+                               f"{event.cpu[1] * 1e3:.0f} ms transition)\n")
                 self.out.flush()
 
     def summary(self, report: StreamReport) -> str:
@@ -483,10 +487,14 @@ class _Live:
                 f"missed while planning: {self.missed_planning} (in the whole run: "
                 f"{report.missed_deadlines})")
         if records:
-            worst_edit = max(r.edit_to_transition for r in records)
-            worst_plan = max(r.planning for r in records)
-            worst_tr = max(r.transition_planning for r in records)
-            line += (f"; edit to first transition sample up to {worst_edit * 1e3:.0f} ms; "
-                     f"planning up to {worst_plan * 1e3:.0f} ms (loop) + "
-                     f"{worst_tr * 1e3:.0f} ms (transition)")
+            def ms(values: list[float]) -> str:  # median and worst
+                return f"{statistics.median(values) * 1e3:.0f} ms (worst {max(values) * 1e3:.0f})"
+
+            line += (f"; save to first transition sample "
+                     f"{ms([r.edit_to_transition for r in records])}; planning CPU "
+                     f"{ms([r.cpu[0] + r.cpu[1] for r in records])}: loop "
+                     f"{ms([r.cpu[0] for r in records])} + transition "
+                     f"{ms([r.cpu[1] for r in records])}; wall "
+                     f"{ms([r.planning + r.transition_planning for r in records])}; "
+                     f"load average {os.getloadavg()[0]:.1f}")
         return line

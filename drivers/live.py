@@ -556,6 +556,8 @@ class LivePlanner:
         self._label = order.label
         self._switches.append(record)
         _log.info("switched: %s", record.format())
+        _log.debug("%s: ms after the edit: %s", order.label,
+                   ", ".join(f"{name} {t * 1e3:.1f}" for name, t in record.stages))
         if self._on_event is not None:
             self._on_event(record)
         return record
