@@ -260,8 +260,12 @@ def realtime(edits: int, rate: float, process: bool, nice: int = 5) -> list[str]
         state: dict[str, float] = {"missed_planning": 0, "last": math.inf, "missed_idle": 0,
                                    "busy_s": 0.0, "idle_s": 0.0, "cpu0": math.nan,
                                    "thread0": math.nan, "cpu": 0.0, "thread": 0.0}
-        when = [int(rate * (3.0 + 2.5 * i)) for i in range(edits)]
-        end = when[-1] + int(rate * 3.5)
+        # an edit 2.5 s after the last, made while the loop runs (the stream can not switch
+        # out of a lead-in or a transition: an edit made then waits for it to end)
+        when = [int(rate * 3.0)]
+        end = [math.inf]
+
+        state_edits: list[int] = []
 
         def on_tick(info: TickInfo) -> None:
             gap = info.sent_at - state["last"]
@@ -277,11 +281,16 @@ def realtime(edits: int, rate: float, process: bool, nice: int = 5) -> list[str]
                 state["busy_s" if busy else "idle_s"] += gap
             if gap > 1.5 * period:  # ticks without a send, while planning or not
                 state["missed_planning" if busy else "missed_idle"] += round(gap / period) - 1
-            if when and info.tick >= when[0]:
-                n = len(when)
-                when.pop(0)
-                planner.submit(Edit(f"edit {edits - n + 1}", payload=nudged_pan_tilt(5, n)))
-            if info.tick >= end:
+            if when and info.tick >= when[0] and info.phase == "loop" and not planner.pending:
+                n = len(state_edits)
+                state_edits.append(info.tick)
+                planner.submit(Edit(f"edit {n + 1}", payload=nudged_pan_tilt(5, edits - n)))
+                when[0] = info.tick + int(rate * 2.5)
+                if len(state_edits) == edits:
+                    when.clear()
+            if not when and info.phase == "loop" and not planner.pending and math.isinf(end[0]):
+                end[0] = info.tick + int(rate * 1.0)
+            if info.tick >= end[0] or info.tick > rate * 90.0:
                 stop.set()
 
         streamer = Streamer(arm, traj, lim, clock=RealClock(), loops=None, stop_event=stop,
