@@ -483,9 +483,9 @@ class _Live:
     def summary(self, report: StreamReport) -> str:
         """The closing note: the figures of a live run."""
         records = report.switches
-        line = (f"live edits: {len(records)} switch(es), {self.refused} refused; deadlines "
-                f"missed while planning: {self.missed_planning} (in the whole run: "
-                f"{report.missed_deadlines})")
+        line = (f"live edits: {len(records)} switch(es), {self.refused} refused; tick periods "
+                f"lost to late sends while planning: {self.missed_planning} "
+                f"(deadlines missed in the whole run: {report.missed_deadlines})")
         if records:
             def ms(values: list[float]) -> str:  # median and worst
                 return f"{statistics.median(values) * 1e3:.0f} ms (worst {max(values) * 1e3:.0f})"

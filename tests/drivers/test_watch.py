@@ -139,7 +139,8 @@ def test_run_watch_switches_on_an_atomic_save_and_refuses_a_broken_file(tmp_path
     assert code == 0, out
     assert "stream completed" in out and "loops completed: 15" in out
     assert "plan at the end: sweep.yaml #1; 1 live switch(es)" in out
-    assert "live edits: 1 switch(es), 1 refused; deadlines missed while planning: 0" in out
+    assert ("live edits: 1 switch(es), 1 refused; tick periods lost to late sends while "
+            "planning: 0") in out
     assert "violations: 0" in out, out
 
 
