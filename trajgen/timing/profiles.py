@@ -30,7 +30,7 @@ class Pieces:
     ``s(t + T) = s(t) + shift``.
     """
 
-    __slots__ = ("S", "a", "j", "p", "shift", "t", "v")
+    __slots__ = ("S", "S_lo", "a", "j", "p", "shift", "t", "v")
 
     def __init__(
         self,
@@ -50,7 +50,7 @@ class Pieces:
         self.shift = shift
         d = np.diff(self.t)
         pieces = self.p[:n] * d + self.v[:n] * d**2 / 2 + self.a * d**3 / 6 + self.j * d**4 / 24
-        self.S = np.concatenate([[0.0], np.cumsum(pieces)])
+        self.S, self.S_lo = _exact_prefix_sums(pieces)
 
     @classmethod
     def from_grid(cls, s: FloatArray, x: FloatArray, t0: float, shift: float | None) -> Pieces:
@@ -134,42 +134,103 @@ class Pieces:
             off = m * self.shift
         return p, v, a, j, d, off
 
-    def integral(self, t: FloatArray) -> FloatArray:
-        """``S(t) = integral of s from t_0 to t`` (extensions included)."""
-        return self.jet(np.atleast_1d(np.asarray(t, dtype=np.float64)))[3]
+    def _parts(self, t: FloatArray) -> tuple[FloatArray, ...]:
+        """Per time: ``p, v, a, j`` of its piece, the local time ``d``, the loop count ``m``
+        (periodic; else 0), the time within the base period minus ``t_0``, the running
+        integral at the piece's start as ``(hi, lo)`` (:attr:`S`, :attr:`S_lo`) and the
+        round-off of the reduction to the base period (the values are those at ``t - err``).
 
-    def jet(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """``(s, sdot, sddot, S)`` at times ``t`` (shape (M,)), located once.
-
-        ``S`` is :meth:`integral`; the first three are :meth:`eval`'s.
+        Before ``t_0`` / after ``t_n`` a non-periodic profile's "piece" is its extension
+        (``a = j = 0``, the end state, ``d`` from that end).
         """
         n = len(self.t) - 1
         idx, d, m = self._locate(t)
         if self.shift is None:
             before = idx < 0
             after = idx >= n
-            ii = np.clip(idx, 0, n - 1)
-            base = self.S[ii]
-            p, v, a, j = self.p[ii], self.v[ii], self.a[ii], self.j[ii]
-            base = np.where(before, 0.0, np.where(after, self.S[-1], base))
-            p = np.where(before, self.p[0], np.where(after, self.p[-1], p))
-            v = np.where(before, self.v[0], np.where(after, self.v[-1], v))
-            inside = ~(before | after)
-            a = np.where(inside, a, 0.0)
-            j = np.where(inside, j, 0.0)
-            d = np.where(before, t - self.t[0], np.where(after, t - self.t[-1], d))
-            big: FloatArray = base + d * (p + d * (v / 2 + d * (a / 6 + d * j / 24)))
-            pos: FloatArray = p + d * (v + d * (a / 2 + d * j / 6))
+            ii = np.clip(idx, 0, max(n - 1, 0))
+            if n == 0:
+                hi = lo = np.zeros(len(t))
+                a = j = np.zeros(len(t))
+                p = np.full(len(t), self.p[0])
+                v = np.full(len(t), self.v[0])
+                d = t - self.t[0]
+            else:
+                hi, lo = self.S[ii], self.S_lo[ii]
+                p, v, a, j = self.p[ii], self.v[ii], self.a[ii], self.j[ii]
+                hi = np.where(before, 0.0, np.where(after, self.S[-1], hi))
+                lo = np.where(before, 0.0, np.where(after, self.S_lo[-1], lo))
+                p = np.where(before, self.p[0], np.where(after, self.p[-1], p))
+                v = np.where(before, self.v[0], np.where(after, self.v[-1], v))
+                inside = ~(before | after)
+                a = np.where(inside, a, 0.0)
+                j = np.where(inside, j, 0.0)
+                d = np.where(before, t - self.t[0], np.where(after, t - self.t[-1], d))
+            rel = t - self.t[0]
+            err = np.zeros(len(t))
         else:
-            period = self.duration
-            base = self.S[idx]
+            hi, lo = self.S[idx], self.S_lo[idx]
             p, v, a, j = self.p[idx], self.v[idx], self.a[idx], self.j[idx]
-            local = base + d * (p + d * (v / 2 + d * (a / 6 + d * j / 24)))
-            rel = (self.t[idx] + d) - self.t[0]
+            # the time within the base period and its round-off (TwoSum): t - m T = tt + err
+            y = -(m * self.duration)
+            tt = t + y
+            bb = tt - t
+            err = (t - (tt - bb)) + (y - bb)
+            d = tt - self.t[idx]
+            rel = (self.t[idx] - self.t[0]) + d
+        return p, v, a, j, d, m, rel, hi, lo, err
+
+    def box(self, t: FloatArray, w: float, derivatives: bool = True) -> tuple[FloatArray, ...]:
+        """The box filter of width ``w``: ``(1/w) * integral of s over [t - w, t]``, and
+        with ``derivatives`` its first three derivatives (``(s(t) - s(t - w)) / w`` and so
+        on), each shape (M,).
+
+        The integral is not the difference of two running integrals (each as large as
+        ``s`` times the time from ``t_0``, whose round-off would make the filtered
+        position jitter by ~1e-14): the running integrals at piece starts are exact
+        (:func:`_exact_prefix_sums`), so their difference is exact, and only the two
+        within-piece parts and the loop terms are rounded.
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        n = len(t)
+        tb = t - w
+        p, v, a, j, d, m, rel, hi, lo, err = self._parts(np.concatenate([t, tb]))
+        local = d * (p + d * (v / 2 + d * (a / 6 + d * j / 24)))
+        pos = p + d * (v + d * (a / 2 + d * j / 6))
+        vel = v + d * (a + d * j / 2)
+        acc = a + d * j
+        # the values are those at t - err_a and at t - w + (tb - (t - w)) - err_b: first-order
+        # corrections to the ends of the window (1e-15 s: what makes the 5 kHz jerk jitter;
+        # each end's coefficient is the derivative of the terms below in its local time)
+        e_a = err[:n]
+        e_b = err[n:] - ((tb - t) + w)
+        if self.shift is None:
+            big = (hi[:n] - hi[n:]) + ((lo[:n] - lo[n:]) + (local[:n] - local[n:])
+                                       + (pos[:n] * e_a - pos[n:] * e_b))
+            base: FloatArray | float = 0.0
+            dm = None
+        else:
+            # S(t) = S0(t') + m S_T + shift (m rel + T m (m - 1) / 2) for t in loop m; with
+            # dm = m_a - m_b, S(t) - S(t - w) = S0(t'_a) - S0(t'_b) + dm S_T
+            # + shift (m_b w + dm rel_a + T dm (dm - 1) / 2): the m_b w term is m_b shift
+            # once divided by w, added last
+            ma, mb = m[:n], m[n:]
+            dm = ma - mb
             shift = float(self.shift)
-            big = local + m * self.S[-1] + shift * (m * rel + period * m * (m - 1) / 2)
-            pos = p + d * (v + d * (a / 2 + d * j / 6)) + m * shift
-        return pos, v + d * (a + d * j / 2), a + d * j, big
+            big = ((hi[:n] - hi[n:]) + dm * self.S[-1]) + (
+                (lo[:n] - lo[n:]) + dm * self.S_lo[-1] + (local[:n] - local[n:])
+                + shift * (dm * rel[:n] + self.duration * dm * (dm - 1) / 2)
+                + ((pos[:n] + dm * shift) * e_a - pos[n:] * e_b))
+            base = mb * shift
+        pos_f: FloatArray = base + big / w
+        if not derivatives:
+            return (pos_f,)
+        dpos = (pos[:n] - pos[n:]) + (vel[:n] * e_a - vel[n:] * e_b)
+        if dm is not None:
+            dpos = dpos + dm * float(self.shift)  # type: ignore[arg-type]
+        dvel = (vel[:n] - vel[n:]) + (acc[:n] * e_a - acc[n:] * e_b)
+        dacc = (acc[:n] - acc[n:]) + (j[:n] * e_a - j[n:] * e_b)
+        return pos_f, dpos / w, dvel / w, dacc / w
 
     def accel_side(self, t: FloatArray, side: str) -> FloatArray:
         """``sddot`` at times ``t``, from the piece starting (``"right"``) or ending
@@ -238,6 +299,26 @@ class Pieces:
         )
 
 
+def _exact_prefix_sums(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Running sums ``[0, x_0, x_0 + x_1, ...]`` as ``hi + lo`` with ``hi`` exact.
+
+    Each term is split into a multiple of a power of two ``Q`` (``hi``) and the rest
+    (``|lo| <= Q/2``, exact); ``Q`` is chosen so that every partial sum of the ``hi``
+    parts is a multiple of ``Q`` below ``2^52 Q``, so their running sum is exact, and the
+    ``lo`` parts are ~1e-16 of the total, their round-off negligible. Differences of the
+    running sums are then exact but for ~1e-32 of the total (``np.cumsum`` alone leaves
+    ~1e-16 of the total in each, which a difference of two nearby ones keeps).
+    """
+    total = float(np.sum(np.abs(x))) if len(x) else 0.0
+    if not (total > 0.0 and math.isfinite(total)):
+        zero = np.zeros(len(x) + 1)
+        return np.concatenate([[0.0], np.cumsum(x)]), zero
+    q = math.ldexp(1.0, math.frexp(total)[1] - 52)
+    hi = np.rint(x / q) * q
+    lo = x - hi
+    return np.concatenate([[0.0], np.cumsum(hi)]), np.concatenate([[0.0], np.cumsum(lo)])
+
+
 class Filtered:
     """Box-filtered profile: ``s_f(t) = (1/w) * integral of s over [t - w, t]``.
 
@@ -264,16 +345,8 @@ class Filtered:
         return self.raw.periodic
 
     def eval(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        w = self.w
-        n = len(t)
-        s, v, a, big = self.raw.jet(np.concatenate([t, t - w]))
-        return (
-            (big[:n] - big[n:]) / w,
-            (s[:n] - s[n:]) / w,
-            (v[:n] - v[n:]) / w,
-            (a[:n] - a[n:]) / w,
-        )
+        s, sd, sdd, sddd = self.raw.box(np.atleast_1d(np.asarray(t, dtype=np.float64)), self.w)
+        return s, sd, sdd, sddd
 
     def sides(
         self, t: FloatArray
@@ -281,26 +354,24 @@ class Filtered:
         """``s, sdot, sddot`` at ``t`` and ``sdddot`` just after and just before ``t``."""
         w = self.w
         n = len(t)
+        s, sd, sdd, _ = self.raw.box(t, w)
         tt = np.concatenate([t, t - w])
-        s, v, _, big = self.raw.jet(tt)
         # the sides of a raw breakpoint at t - w are resolved a little away from it (t - w
         # rounds to either side of a breakpoint that t was built from)
         eps = 1e-9 * max(self.duration, 1e-9)
         a_right = self.raw.accel_side(tt + eps, "right")
         a_left = self.raw.accel_side(tt - eps, "left")
         return (
-            (big[:n] - big[n:]) / w,
-            (s[:n] - s[n:]) / w,
-            (v[:n] - v[n:]) / w,
+            s,
+            sd,
+            sdd,
             (a_right[:n] - a_right[n:]) / w,
             (a_left[:n] - a_left[n:]) / w,
         )
 
     def position(self, t: ArrayLike) -> FloatArray:
         """``s`` at times t, shape (M,): what :meth:`eval` gives first, alone (cheaper)."""
-        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        out: FloatArray = (self.raw.integral(t) - self.raw.integral(t - self.w)) / self.w
-        return out
+        return self.raw.box(np.atleast_1d(np.asarray(t, dtype=np.float64)), self.w, False)[0]
 
     def scaled(self, k: float, duration: float | None = None) -> Filtered:
         """Uniform time scaling (see :meth:`Pieces.scaled`)."""
