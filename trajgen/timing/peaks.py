@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from trajgen.limits import QUANTITIES, Limits, Quantity
 from trajgen.splines import QuaternionSpline
 from trajgen.timing.grid import FloatArray, PathData, magnitude
-from trajgen.timing.profiles import Filtered, Profile
+from trajgen.timing.profiles import Filtered, Pieces, Profile
 
 __all__ = [
     "ORDER",
@@ -319,6 +319,8 @@ class JetTable:
         left = np.concatenate([data.gL, data.gpL, data.gppL], axis=1)
         self._jet = right
         self._step = (left - right) / data.ds[:, None]
+        # the same, one row per component (jet, then step): what trial_peaks gathers
+        self._rows = np.ascontiguousarray(np.concatenate([self._jet, self._step], axis=1).T)
         self._period = float(path.period) if path.closed else None
         _, g, gp, gpp = path.evaluate(data.s[:-1] + 0.5 * data.ds, 3)
         mid = 0.5 * (left + right)
@@ -346,6 +348,69 @@ class JetTable:
         g, gp, gpp, _ = self.jet(s)
         w, a, (jr, jl) = _magnitudes(g, gp, gpp, sd, sdd, (sddd_r, sddd_l), per_axis)
         return float(np.max(w)), float(np.max(a)), max(float(np.max(jr)), float(np.max(jl)))
+
+
+    def trial_peaks(self, raw: Pieces, w: float, per_axis: bool) -> tuple[float, float, float]:
+        """:meth:`peaks` of ``Filtered(raw, w)`` from one evaluation of ``raw`` (for ranking).
+
+        The filtered profile's breakpoints are ``raw``'s (``t_i``) and the same moved by
+        ``w``; its values there are differences of ``raw``'s at ``t_i - w``, ``t_i`` and
+        ``t_i + w``, and ``raw`` at its own breakpoints is its stored state. So only the
+        ``2 N`` shifted times are located (the general evaluation locates ``4 N`` and
+        resolves both sides of each by two more searches). The running integral is the
+        plain sum of its parts here (~1e-14 s of jitter: nothing at ranking precision).
+        """
+        periodic = raw.shift is not None
+        n = len(raw.t) - 1
+        k = n if periodic else n + 1
+        tb = raw.t[:k]
+        p, v, a, j, d, m, rel, hi, lo, _ = raw._parts(np.concatenate([tb - w, tb + w]))
+        local = d * (p + d * (v / 2 + d * (a / 6 + d * j / 24)))
+        pos = p + d * (v + d * (a / 2 + d * j / 6))
+        vel = v + d * (a + d * j / 2)
+        acc = a + d * j
+        big = hi + lo + local
+        if raw.shift is not None:
+            shift = float(raw.shift)
+            big = big + m * (raw.S[-1] + raw.S_lo[-1]) + shift * (
+                m * rel + raw.duration * m * (m - 1) / 2)
+            pos = pos + m * shift
+        end = raw.a + np.diff(raw.t) * raw.j  # each piece's acceleration at its end
+        if periodic:
+            a_r, a_l = raw.a, np.roll(end, 1)
+        else:
+            a_r = np.concatenate([raw.a, [0.0]])
+            a_l = np.concatenate([[0.0], end])
+        s0 = raw.S[:k] + raw.S_lo[:k]
+        p0, v0 = raw.p[:k], raw.v[:k]
+        # at t_i (the window [t_i - w, t_i]), then at t_i + w (the window [t_i, t_i + w])
+        s = np.concatenate([s0 - big[:k], big[k:] - s0]) / w
+        sd = np.concatenate([p0 - pos[:k], pos[k:] - p0]) / w
+        sdd = np.concatenate([v0 - vel[:k], vel[k:] - v0]) / w
+        jr = np.concatenate([a_r - acc[:k], acc[k:] - a_r]) / w
+        jl = np.concatenate([a_l - acc[:k], acc[k:] - a_l]) / w
+        grid = self._s
+        if self._period is not None:
+            x = grid[0] + np.mod(s - grid[0], self._period)
+        else:
+            x = np.clip(s, grid[0], grid[-1])
+        i = np.clip(np.searchsorted(grid, x, side="right") - 1, 0, len(grid) - 2)
+        rows = np.take(self._rows, i, axis=1)  # (18, M): component rows, contiguous
+        jet = rows[:9] + (x - grid[i]) * rows[9:]
+        sd2 = sd * sd
+        sd3 = sd2 * sd
+        c = 3.0 * sd * sdd
+        om = [jet[q] * sd for q in range(3)]
+        al = [jet[3 + q] * sd2 + jet[q] * sdd for q in range(3)]
+        j0 = [jet[6 + q] * sd3 + jet[3 + q] * c for q in range(3)]
+        jer = [[j0[q] + jet[q] * x3 for q in range(3)] for x3 in (jr, jl)]
+        if per_axis:
+            def size(v: list[FloatArray]) -> float:
+                return float(max(np.max(np.abs(x)) for x in v))
+        else:
+            def size(v: list[FloatArray]) -> float:
+                return math.sqrt(float(np.max(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])))
+        return size(om), size(al), max(size(jer[0]), size(jer[1]))
 
 
 def scaled_peaks(p: Peaks, k: float) -> Peaks:

@@ -30,7 +30,7 @@ class Pieces:
     ``s(t + T) = s(t) + shift``.
     """
 
-    __slots__ = ("S", "S_lo", "a", "j", "p", "shift", "t", "v")
+    __slots__ = ("S", "S_lo", "_table", "a", "j", "p", "shift", "t", "v")
 
     def __init__(
         self,
@@ -51,6 +51,15 @@ class Pieces:
         d = np.diff(self.t)
         pieces = self.p[:n] * d + self.v[:n] * d**2 / 2 + self.a * d**3 / 6 + self.j * d**4 / 24
         self.S, self.S_lo = _exact_prefix_sums(pieces)
+        # per piece, as rows: running integral at its start (hi, lo), p, v, a, j, its start
+        # time; a non-periodic profile's extensions before and after are pieces too
+        rows = [self.S[:n], self.S_lo[:n], self.p[:n], self.v[:n], self.a, self.j, self.t[:n]]
+        if shift is None:
+            first = [0.0, 0.0, self.p[0], self.v[0], 0.0, 0.0, self.t[0]]
+            last = [self.S[-1], self.S_lo[-1], self.p[-1], self.v[-1], 0.0, 0.0, self.t[-1]]
+            rows = [np.concatenate([[f], r, [la]]) for f, r, la in zip(first, rows, last,
+                                                                        strict=True)]
+        self._table = np.ascontiguousarray(np.stack(rows))
 
     @classmethod
     def from_grid(cls, s: FloatArray, x: FloatArray, t0: float, shift: float | None) -> Pieces:
@@ -143,41 +152,26 @@ class Pieces:
         Before ``t_0`` / after ``t_n`` a non-periodic profile's "piece" is its extension
         (``a = j = 0``, the end state, ``d`` from that end).
         """
-        n = len(self.t) - 1
         idx, d, m = self._locate(t)
         if self.shift is None:
-            before = idx < 0
-            after = idx >= n
-            ii = np.clip(idx, 0, max(n - 1, 0))
-            if n == 0:
-                hi = lo = np.zeros(len(t))
-                a = j = np.zeros(len(t))
-                p = np.full(len(t), self.p[0])
-                v = np.full(len(t), self.v[0])
-                d = t - self.t[0]
-            else:
-                hi, lo = self.S[ii], self.S_lo[ii]
-                p, v, a, j = self.p[ii], self.v[ii], self.a[ii], self.j[ii]
-                hi = np.where(before, 0.0, np.where(after, self.S[-1], hi))
-                lo = np.where(before, 0.0, np.where(after, self.S_lo[-1], lo))
-                p = np.where(before, self.p[0], np.where(after, self.p[-1], p))
-                v = np.where(before, self.v[0], np.where(after, self.v[-1], v))
-                inside = ~(before | after)
-                a = np.where(inside, a, 0.0)
-                j = np.where(inside, j, 0.0)
-                d = np.where(before, t - self.t[0], np.where(after, t - self.t[-1], d))
+            # the table's piece 0 is the extension before t_0, piece n + 1 the one after t_n
+            hi, lo, p, v, a, j, ts = np.take(self._table, idx + 1, axis=1)
+            d = t - ts
             rel = t - self.t[0]
             err = np.zeros(len(t))
         else:
-            hi, lo = self.S[idx], self.S_lo[idx]
-            p, v, a, j = self.p[idx], self.v[idx], self.a[idx], self.j[idx]
+            hi, lo, p, v, a, j, ts = np.take(self._table, idx, axis=1)
             # the time within the base period and its round-off (TwoSum): t - m T = tt + err
-            y = -(m * self.duration)
-            tt = t + y
-            bb = tt - t
-            err = (t - (tt - bb)) + (y - bb)
-            d = tt - self.t[idx]
-            rel = (self.t[idx] - self.t[0]) + d
+            err = np.zeros(len(t))
+            nz = np.flatnonzero(m)
+            if len(nz):
+                x = t[nz]
+                y = -(m[nz] * self.duration)
+                tt = x + y
+                bb = tt - x
+                err[nz] = (x - (tt - bb)) + (y - bb)
+                d[nz] = tt - ts[nz]
+            rel = (ts - self.t[0]) + d
         return p, v, a, j, d, m, rel, hi, lo, err
 
     def box(self, t: FloatArray, w: float, derivatives: bool = True) -> tuple[FloatArray, ...]:
@@ -196,35 +190,38 @@ class Pieces:
         tb = t - w
         p, v, a, j, d, m, rel, hi, lo, err = self._parts(np.concatenate([t, tb]))
         local = d * (p + d * (v / 2 + d * (a / 6 + d * j / 24)))
-        pos = p + d * (v + d * (a / 2 + d * j / 6))
-        vel = v + d * (a + d * j / 2)
-        acc = a + d * j
         # the values are those at t - err_a and at t - w + (tb - (t - w)) - err_b: first-order
         # corrections to the ends of the window (1e-15 s: what makes the 5 kHz jerk jitter;
-        # each end's coefficient is the derivative of the terms below in its local time)
+        # each end's coefficient is the derivative of the terms below in its local time, to
+        # ~1e-2 relative here: the piece's start value)
         e_a = err[:n]
         e_b = err[n:] - ((tb - t) + w)
-        if self.shift is None:
-            big = (hi[:n] - hi[n:]) + ((lo[:n] - lo[n:]) + (local[:n] - local[n:])
-                                       + (pos[:n] * e_a - pos[n:] * e_b))
-            base: FloatArray | float = 0.0
-            dm = None
-        else:
+        big = (hi[:n] - hi[n:]) + ((lo[:n] - lo[n:]) + (local[:n] - local[n:])
+                                   + (p[:n] * e_a - p[n:] * e_b))
+        base: FloatArray | float = 0.0
+        dm = None
+        if self.shift is not None:
             # S(t) = S0(t') + m S_T + shift (m rel + T m (m - 1) / 2) for t in loop m; with
             # dm = m_a - m_b, S(t) - S(t - w) = S0(t'_a) - S0(t'_b) + dm S_T
             # + shift (m_b w + dm rel_a + T dm (dm - 1) / 2): the m_b w term is m_b shift
-            # once divided by w, added last
+            # once divided by w, added last; the dm terms only where dm != 0 (near the seam)
             ma, mb = m[:n], m[n:]
             dm = ma - mb
             shift = float(self.shift)
-            big = ((hi[:n] - hi[n:]) + dm * self.S[-1]) + (
-                (lo[:n] - lo[n:]) + dm * self.S_lo[-1] + (local[:n] - local[n:])
-                + shift * (dm * rel[:n] + self.duration * dm * (dm - 1) / 2)
-                + ((pos[:n] + dm * shift) * e_a - pos[n:] * e_b))
+            k = np.flatnonzero(dm)
+            if len(k):
+                dk = dm[k]
+                big[k] = ((hi[k] - hi[n + k]) + dk * self.S[-1]) + (
+                    (lo[k] - lo[n + k]) + dk * self.S_lo[-1] + (local[k] - local[n + k])
+                    + shift * (dk * rel[k] + self.duration * dk * (dk - 1) / 2)
+                    + ((p[k] + dk * shift) * e_a[k] - p[n + k] * e_b[k]))
             base = mb * shift
         pos_f: FloatArray = base + big / w
         if not derivatives:
             return (pos_f,)
+        pos = p + d * (v + d * (a / 2 + d * j / 6))
+        vel = v + d * (a + d * j / 2)
+        acc = a + d * j
         dpos = (pos[:n] - pos[n:]) + (vel[:n] * e_a - vel[n:] * e_b)
         if dm is not None:
             dpos = dpos + dm * float(self.shift)  # type: ignore[arg-type]

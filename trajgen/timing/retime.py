@@ -117,7 +117,7 @@ def _jerk_profile(
 
     def trial(c: float) -> tuple[float, Filtered]:
         f = Filtered(raw, c * base)
-        peaks = Peaks(*table.peaks(f, np.concatenate([raw.t, raw.t + f.w]), per_axis))
+        peaks = Peaks(*table.trial_peaks(raw, f.w, per_axis))
         _, _, k = worst(peaks, target)
         return k * f.duration, f
 
