@@ -50,7 +50,7 @@ MIN_TIME_STEP = 1e-6
 #: Samples evaluated per block (keeps temporaries in cache).
 _CHUNK = 16384
 #: Samples per segment (on average) from which a sorted evaluation goes segment by segment.
-_RUN_MIN = 256
+_RUN_MIN = 1024
 
 
 # --------------------------------------------------------------------------- input

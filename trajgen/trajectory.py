@@ -230,6 +230,7 @@ def _fd_peaks(
     rate: float,
     closed: bool,
     limits: Limits,
+    wanted: tuple[Quantity, ...] = QUANTITIES,
 ) -> dict[Quantity, tuple[float, float]]:
     """Peak finite-difference magnitudes of ``n`` orientation samples, block by block.
 
@@ -251,6 +252,8 @@ def _fd_peaks(
         The samples wrap around (sample ``n`` is sample 0).
     limits : Limits
         How a vector's size is measured (norm or per axis).
+    wanted : tuple of str
+        The quantities to measure (the others are reported as ``(-1.0, 0.0)``).
 
     Returns
     -------
@@ -266,28 +269,41 @@ def _fd_peaks(
         "angular_acceleration": (0, n, 0.0) if closed else (1, n - 1, 0.0),
         "angular_jerk": (0, n, 0.5) if closed else (1, n - 2, 0.5),
     }
+    per_axis = limits.per_axis
 
-    def keep(qn: Quantity, values: FloatArray, first: int) -> None:
+    def keep(qn: Quantity, rows: FloatArray, first: int) -> None:
+        # rows: (3, k) components; the size is compared squared (norms), rooted once
         lo, hi, half = valid[qn]
-        a, b = max(lo - first, 0), min(hi - first, len(values))
+        a, b = max(lo - first, 0), min(hi - first, rows.shape[1])
         if b <= a:
             return
-        mag = limits.magnitude(values[a:b])
+        x, y, z = rows[0, a:b], rows[1, a:b], rows[2, a:b]
+        if per_axis:
+            mag = np.maximum(np.maximum(np.abs(x), np.abs(y)), np.abs(z))
+        else:
+            mag = x * x + y * y + z * z
         i = int(np.argmax(mag))
-        if float(mag[i]) > best[qn][0]:
-            best[qn] = (float(mag[i]), first + a + i + half)
+        peak = float(mag[i]) if per_axis else math.sqrt(float(mag[i]))
+        if peak > best[qn][0]:
+            best[qn] = (peak, first + a + i + half)
 
+    need_a = "angular_acceleration" in wanted or "angular_jerk" in wanted
     for lo in range(0, n_w, _FD_CHUNK):
         hi = min(lo + _FD_CHUNK, n_w)
         idx = np.arange(lo - 1, hi + 2)
         idx = idx % n if closed else np.clip(idx, 0, n - 1)
         q = fetch(idx)
-        w = quat.step_logs(q) * (2.0 * rate)  # w_k, k = lo-1 .. hi
-        a = (w[1:] - w[:-1]) * rate  # a_k = (w_k - w_{k-1}) rate, k = lo .. hi
-        j = (a[1:] - a[:-1]) * rate  # j_k = (a_{k+1} - a_k) rate, k = lo .. hi-1
-        keep("angular_velocity", w[1:-1], lo)
-        keep("angular_acceleration", a[:-1], lo)
-        keep("angular_jerk", j, lo)
+        w = quat.step_logs(q).T * (2.0 * rate)  # (3, k): w_k, k = lo-1 .. hi
+        if "angular_velocity" in wanted:
+            keep("angular_velocity", w[:, 1:-1], lo)
+        if not need_a:
+            continue
+        a = (w[:, 1:] - w[:, :-1]) * rate  # a_k = (w_k - w_{k-1}) rate, k = lo .. hi
+        if "angular_acceleration" in wanted:
+            keep("angular_acceleration", a[:, :-1], lo)
+        if "angular_jerk" in wanted:
+            j = (a[:, 1:] - a[:, :-1]) * rate  # j_k = (a_{k+1} - a_k) rate, k = lo .. hi-1
+            keep("angular_jerk", j, lo)
     return best
 
 
@@ -430,7 +446,7 @@ class Trajectory:
         # finite-difference peaks, keyed (per-axis measure, oversampling; 0: the samples
         # themselves): verify is called at least twice on a plan's samples, in retime and by
         # the caller, and the samples and the source are immutable
-        self._fd: dict[tuple[bool, int], dict[Quantity, tuple[float, float]]] = {}
+        self._fd: dict[tuple[object, ...], dict[Quantity, tuple[float, float]]] = {}
         # verification reports by (limits, oversample, tolerance): the samples are immutable,
         # and a plan is verified by retime's pass and again by its caller
         self._reports: dict[tuple[Limits, int | None, float], VerificationReport] = {}
@@ -686,10 +702,12 @@ class Trajectory:
                 return source.orientations(t0 + idx / fine)
 
             # resampled block by block: memory does not grow with the length
-            key = (limits.per_axis, int(oversample))
+            # only the limited quantities (the control-rate pass above measures all three)
+            wanted = tuple(quantities)
+            key = (limits.per_axis, int(oversample), wanted)
             peaks = self._fd.get(key)
             if peaks is None:
-                peaks = _fd_peaks(resampled, n_fine, fine, self._closed, limits)
+                peaks = _fd_peaks(resampled, n_fine, fine, self._closed, limits, wanted)
                 self._fd[key] = peaks
             for qn in quantities:
                 if peaks[qn][0] >= 0.0:
