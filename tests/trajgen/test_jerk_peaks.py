@@ -118,3 +118,65 @@ def test_arc_length_path_one_sided_at_its_knots(steps: list[float], interpolate:
         assert np.allclose(np.linalg.norm(w, axis=1), 1.0, atol=1e-6)
         assert np.max(np.linalg.norm(a, axis=1)) <= 1e-3
         assert np.max(np.linalg.norm(j, axis=1)) <= 1e-2
+
+
+@settings(max_examples=25, deadline=None)
+@given(cases)
+def test_trial_peaks_are_the_table_peaks_at_the_breakpoints(case: tuple) -> None:
+    """The filter-width search's shortcut measures what the general evaluation measures."""
+    path, data, raw, f = setup(*case)
+    table = JetTable(path, data)
+    per_axis = case[-1]
+    want = table.peaks(f, np.concatenate([raw.t, raw.t + f.w]), per_axis)
+    got = table.trial_peaks(raw, f.w, per_axis)
+    np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+def _exact_filtered_position(raw: Pieces, w: float, t: float) -> float:
+    """(1/w) * integral of raw's s over [t - w, t], in exact rational arithmetic."""
+    from bisect import bisect_right
+    from fractions import Fraction as F
+
+    tt = [F(x) for x in raw.t]
+    coef = [[F(x) for x in c] for c in (raw.p, raw.v, raw.a, raw.j)]
+    run = [F(0)]
+    for i in range(len(tt) - 1):
+        d = tt[i + 1] - tt[i]
+        p, v, a, j = (c[i] for c in coef)
+        run.append(run[-1] + p * d + v * d**2 / 2 + a * d**3 / 6 + j * d**4 / 24)
+    period = tt[-1] - tt[0]
+    shift = F(raw.shift) if raw.shift is not None else F(0)
+
+    def big(x: F) -> F:
+        m = 0
+        if raw.shift is not None:
+            while x < tt[0]:
+                x, m = x + period, m - 1
+            while x >= tt[-1]:
+                x, m = x - period, m + 1
+        if raw.shift is None and not tt[0] <= x < tt[-1]:  # the extensions: a = j = 0
+            end = x >= tt[-1]
+            d = x - tt[-1 if end else 0]
+            p, v = F(raw.p[-1 if end else 0]), F(raw.v[-1 if end else 0])
+            return (run[-1] if end else F(0)) + p * d + v * d**2 / 2
+        i = min(max(bisect_right(tt, x) - 1, 0), len(tt) - 2)
+        d = x - tt[i]
+        p, v, a, j = (c[i] for c in coef)
+        s0 = run[i] + p * d + v * d**2 / 2 + a * d**3 / 6 + j * d**4 / 24
+        return s0 + m * run[-1] + shift * (m * (x - tt[0]) + period * m * (m - 1) / 2)
+
+    return float((big(F(t)) - big(F(t) - F(w))) / F(w))
+
+
+def test_filtered_position_is_exact_to_round_off() -> None:
+    """No jitter from differencing two large running integrals: the box-filtered position
+    is within a few ulps of the exact value, across the seam of a loop too (a difference of
+    two float running integrals is off by ~1e-14 here, which reads the 5 kHz jerk high)."""
+    for closed in (True, False):
+        path, _, raw, f = setup(3, 6, closed, None, 0.25, False)
+        span = f.duration
+        ts = np.concatenate([np.linspace(0.0, 0.4, 23), np.linspace(0.3 * span, 0.9 * span, 23)])
+        got = f.position(ts)
+        want = np.array([_exact_filtered_position(raw, f.w, float(t)) for t in ts])
+        scale = float(np.max(np.abs(want)))
+        assert np.max(np.abs(got - want)) < 8 * np.finfo(float).eps * scale
