@@ -195,6 +195,11 @@ def arc_length_path(path: QuaternionSpline) -> ArcLengthPath | None:
     ya = np.stack([edges[:-1], *(right[k][:-1] * hs ** (k + 1) for k in range(3))])
     yb = np.stack([edges[1:], *(left[k][1:] * hs ** (k + 1) for k in range(3))])
     mono = _HERMITE7 @ np.concatenate([ya, yb])  # (8, n): coefficients of tau^0..tau^7
+    # the product leaves each span's end ~1e-14 off the next span's start (its round-off
+    # against s ~ 1): a step in s(sigma) that third differences of 5 kHz samples read as a
+    # jerk spike of ~1e-3 of the limit; the top coefficient takes the residual (it moves the
+    # end's derivatives by ~1e-14 relative), so the map is continuous to round-off
+    mono[7] += yb[0] - mono.sum(axis=0)
     powers = hs[None, :] ** np.arange(8)[:, None]
     mapping = PPoly((mono / powers)[::-1], sigma)
     out = ArcLengthPath.__new__(ArcLengthPath)
@@ -225,6 +230,17 @@ def fixed_axis(path: QuaternionSpline, tolerance: float = 1e-9) -> FloatArray | 
     ``u`` is signed so that the net rotation along it is positive.
     """
     s = _dense(path)
+    # a few of the dense points first: most paths turn about more than one axis, which
+    # these show (the test below on a subset of the points it is made on)
+    few = s[:: max(1, len(s) // 16)]
+    _, w0 = path.evaluate(few, 1)
+    n0 = np.linalg.norm(w0, axis=1)
+    if float(np.max(n0)) > 0.0:
+        u0 = w0[int(np.argmax(n0))] / float(np.max(n0))
+        # 1e-6: far above what a path passing the test below shows here (~1e-9, unless its
+        # speed on these points is below 1e-3 of its peak: not re-parametrised anyway)
+        if float(np.max(np.linalg.norm(np.cross(w0, u0), axis=1))) > 1e-6 * float(np.max(n0)):
+            return None
     _, w, a, jk = path.evaluate(s, 3)
     scale = float(np.max(np.linalg.norm(w, axis=1)))
     if scale == 0.0:
