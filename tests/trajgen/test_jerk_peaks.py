@@ -173,7 +173,7 @@ def test_filtered_position_is_exact_to_round_off() -> None:
     is within a few ulps of the exact value, across the seam of a loop too (a difference of
     two float running integrals is off by ~1e-14 here, which reads the 5 kHz jerk high)."""
     for closed in (True, False):
-        path, _, raw, f = setup(3, 6, closed, None, 0.25, False)
+        _, _, raw, f = setup(3, 6, closed, None, 0.25, False)
         span = f.duration
         ts = np.concatenate([np.linspace(0.0, 0.4, 23), np.linspace(0.3 * span, 0.9 * span, 23)])
         got = f.position(ts)
