@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.metadata
+import os
 import platform
 import statistics
 import sys
@@ -58,13 +59,34 @@ AXIS = np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)
 
 
 def median_time(fn: Callable[[], Any], repeats: int) -> float:
+    """Median CPU time (s) of ``repeats`` calls after a warm-up call."""
+    return median_times(fn, repeats)[0]
+
+
+def median_times(fn: Callable[[], Any], repeats: int) -> tuple[float, float]:
+    """Median CPU time and median wall time (s) of ``repeats`` calls after a warm-up call."""
     fn()
-    times = []
+    cpus, walls = [], []
     for _ in range(repeats):
-        t0 = time.process_time()
+        w0, t0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.process_time() - t0)
-    return statistics.median(times)
+        cpus.append(time.process_time() - t0)
+        walls.append(time.perf_counter() - w0)
+    return statistics.median(cpus), statistics.median(walls)
+
+
+def ms(t: tuple[float, float]) -> str:
+    """``CPU / wall`` in ms."""
+    return f"{1e3 * t[0]:.1f} / {1e3 * t[1]:.1f}"
+
+
+def fd_jerk_excess(traj: Trajectory, limits: Limits) -> float:
+    """(finite-difference jerk peak / analytic jerk peak - 1) on the same samples: the
+    finite differences' read-out error (round-off of the positions, ~1e-16 of them at 5 kHz
+    is ~1e-5 of a jerk limit of 10 rad/s^3)."""
+    rep = traj.verify(limits, oversample=None)
+    fd = rep.ratio("angular_jerk", "finite_difference")
+    return fd / rep.ratio("angular_jerk", "analytic") - 1.0
 
 
 def ruckig_solve(distance: float, v: float, a: float, j: float) -> float:
@@ -110,21 +132,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     args = ap.parse_args(argv)
     repeats = 3 if args.quick else args.repeats
+    load0 = os.getloadavg()[0]
     lines = [
         "# Jerk-limited timing vs ruckig",
         "",
         f"python {platform.python_version()}, numpy {np.__version__}, "
         f"ruckig {importlib.metadata.version('ruckig')}; norm limits (w, a, j) in rad/s, "
-        f"rad/s^2, rad/s^3; compute = CPU time (time.process_time), median of {repeats} runs; "
-        "peaks = max(analytic, finite "
-        "differences) / limit on samples at 5 kHz.",
+        f"rad/s^2, rad/s^3; compute = CPU / wall time (time.process_time / perf_counter, ms), "
+        f"medians of {repeats} runs, on {os.cpu_count()} CPUs shared with other work (load "
+        "average LOAD); peaks = max(analytic, finite differences) / limit on samples at 5 kHz; "
+        "FD jerk excess = finite-difference jerk peak / analytic jerk peak - 1 on those "
+        "samples (the finite differences' read-out error).",
         "",
         "## Single-axis paths (open, rest to rest, 0 to 180 deg about (1, 2, 3)/sqrt(14)), 500 Hz",
         "",
         "| path | (w, a, j) | ruckig (s) | SCurve | retime m=0 (s) | / ruckig "
         "| retime default (s) | / ruckig | retime (s) m=0, before | / ruckig "
-        "| retime (ms) | retime rate=500 (ms) | ruckig (ms) | retime m=0 peaks v/a/j @5 kHz |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| retime (ms) | retime rate=500 (ms) | ruckig (ms) | retime m=0 peaks v/a/j @5 kHz "
+        "| FD jerk excess @5 kHz |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     paths = single_axis_paths()[: 2 if args.quick else None]
     limit_sets = LIMIT_SETS[:1] if args.quick else LIMIT_SETS
@@ -136,16 +162,17 @@ def main(argv: list[str] | None = None) -> int:
             new0 = retime(path, lim, margin=0.0, rate=500)
             new = retime(path, lim, rate=500)
             old0 = retime(path, lim, margin=0.0, rate=500, grid=make_grid(path, None))
-            t_new = median_time(lambda p=path, li=lim: retime(p, li), repeats)
-            t_rate = median_time(lambda p=path, li=lim: retime(p, li, rate=500), repeats)
+            t_new = median_times(lambda p=path, li=lim: retime(p, li), repeats)
+            t_rate = median_times(lambda p=path, li=lim: retime(p, li, rate=500), repeats)
             t_rk = median_time(lambda w=w, a=a, j=j: ruckig_solve(np.pi, w, a, j), repeats)
-            p_new = peaks(new0.sample(5000), lim)
+            fine = new0.sample(5000)
+            p_new = peaks(fine, lim)
             lines.append(
                 f"| {name} | ({w:g}, {a:g}, {j:g}) | {best:.5f} | {closed_form / best:.9f} "
                 f"| {new0.duration:.5f} | {new0.duration / best:.5f} | {new.duration:.5f} "
                 f"| {new.duration / best:.5f} | {old0.duration:.5f} | {old0.duration / best:.4f} "
-                f"| {1e3 * t_new:.1f} | {1e3 * t_rate:.1f} | {1e3 * t_rk:.3f} "
-                f"| {fmt_peaks(p_new)} |"
+                f"| {ms(t_new)} | {ms(t_rate)} | {1e3 * t_rk:.3f} "
+                f"| {fmt_peaks(p_new)} | {100 * fd_jerk_excess(fine, lim):+.4f}% |"
             )
             print(lines[-1], file=sys.stderr)
     lines += [
@@ -156,8 +183,8 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "| keys | (w, a, j) | no-jerk optimum (s) | retime jerk m=0 (s) | vs bound "
         "| retime jerk default (s) | vs bound | retime jerk (ms) | retime jerk rate=500 (ms) "
-        "| peaks v/a/j @5 kHz (m=0) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| peaks v/a/j @5 kHz (m=0) | FD jerk excess @5 kHz |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for seed in args.seeds[: 1 if args.quick else None]:
         path = CumulativeBSpline.interpolate(Rotation.random(8, random_state=seed), closed=True)
@@ -166,17 +193,20 @@ def main(argv: list[str] | None = None) -> int:
             bound = retime(path, Limits(w, a), margin=0.0).duration
             r0 = retime(path, lim, margin=0.0)
             r1 = retime(path, lim)
-            t_r = median_time(lambda p=path, li=lim: retime(p, li), max(3, repeats // 3))
-            t_r5 = median_time(lambda p=path, li=lim: retime(p, li, rate=500), max(3, repeats // 3))
+            t_r = median_times(lambda p=path, li=lim: retime(p, li), max(3, repeats // 3))
+            t_r5 = median_times(lambda p=path, li=lim: retime(p, li, rate=500),
+                                max(3, repeats // 3))
+            fine = r0.sample(5000)
             lines.append(
                 f"| Rotation.random(8, random_state={seed}) | ({w:g}, {a:g}, {j:g}) "
                 f"| {bound:.4f} | {r0.duration:.4f} | {r0.duration / bound:.4f} "
-                f"| {r1.duration:.4f} | {r1.duration / bound:.4f} | {1e3 * t_r:.1f} "
-                f"| {1e3 * t_r5:.1f} "
-                f"| {fmt_peaks(peaks(r0.sample(5000), lim))} |"
+                f"| {r1.duration:.4f} | {r1.duration / bound:.4f} | {ms(t_r)} "
+                f"| {ms(t_r5)} "
+                f"| {fmt_peaks(peaks(fine, lim))} | {100 * fd_jerk_excess(fine, lim):+.4f}% |"
             )
             print(lines[-1], file=sys.stderr)
-    text = "\n".join(lines)
+    load1 = os.getloadavg()[0]
+    text = "\n".join(lines).replace("LOAD", f"{load0:.1f} at the start, {load1:.1f} at the end")
     print(text)
     if not args.quick:
         Path(__file__).with_name("results_jerk.md").write_text(text + "\n")

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.metadata
+import os
 import statistics
 import sys
 import time
@@ -167,12 +168,18 @@ def ratios(report: object) -> dict:
 
 
 def median_time(fn: object, repeats: int) -> float:
-    times = []
+    return median_times(fn, repeats)[0]
+
+
+def median_times(fn: object, repeats: int) -> tuple[float, float]:
+    """Median CPU time and median wall time (s)."""
+    cpus, walls = [], []
     for _ in range(repeats):
-        t0 = time.process_time()
+        w0, t0 = time.perf_counter(), time.process_time()
         fn()  # type: ignore[operator]
-        times.append(time.process_time() - t0)
-    return statistics.median(times)
+        cpus.append(time.process_time() - t0)
+        walls.append(time.perf_counter() - w0)
+    return statistics.median(cpus), statistics.median(walls)
 
 
 def paths(seed: int) -> list[tuple[str, QuaternionSpline]]:
@@ -195,6 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     toppra.setup_logging("WARNING")
     rows = []
+    load0 = os.getloadavg()[0]
     for seed, name, path in ((sd, n, p) for sd in args.seeds for n, p in paths(sd)):
         grid = grid_for(path)
         ours0 = retime(path, LIMITS, grid=grid, margin=0.0)
@@ -217,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
             t_mid = (0.0, dur_t)
             eval_grid, eval_sd = grid, sd_t
         t_ours = median_time(lambda p=path, g=grid: retime(p, LIMITS, grid=g), args.repeats)
-        t_ours_rate = median_time(
+        t_ours_rate = median_times(
             lambda p=path, g=grid: retime(p, LIMITS, grid=g, rate=500), max(3, args.repeats // 3)
         )
         t_top = median_time(lambda p=path, g=grid, b=sd_b: toppra_solve(p, g, b), args.repeats)
@@ -243,6 +251,7 @@ def main(argv: list[str] | None = None) -> int:
                 "top5k": top5k,
             }
         )
+    args.load = (load0, os.getloadavg()[0])
     text = render(rows, args)
     print(text)
     out = Path(__file__).with_name("results_retime.md")
@@ -261,7 +270,9 @@ def render(rows: list[dict], args: argparse.Namespace) -> str:
         f"Limits: {LIMITS.describe('angular_velocity')}, "
         f"{LIMITS.describe('angular_acceleration')}; grid {GRID_POINTS} points incl. knots; "
         "compute time = CPU time (time.process_time; the machine is shared), "
-        f"median of {args.repeats} runs; "
+        f"median of {args.repeats} runs (rate=500: CPU / wall, median of "
+        f"{max(3, args.repeats // 3)}); load average {args.load[0]:.1f} at the start, "
+        f"{args.load[1]:.1f} at the end, on {os.cpu_count()} CPUs; "
         f"python {sys.version.split()[0]}, numpy {np.__version__}, "
         f"toppra {importlib.metadata.version('toppra')}.",
         "",
@@ -277,7 +288,7 @@ def render(rows: list[dict], args: argparse.Namespace) -> str:
         "",
         "| path | duration ours (s) | ours m=0 (s) | toppra (s) | ours vs toppra "
         "| m=0 vs toppra | "
-        "time ours (ms) | ours rate=500 (ms) | toppra (ms) | ours/toppra | "
+        "time ours (ms) | ours rate=500 (ms CPU / wall) | toppra (ms) | ours/toppra | "
         "ours vel/acc @500 Hz | ours vel/acc @5 kHz | toppra vel/acc @500 Hz | "
         "toppra vel/acc @5 kHz | toppra boundary factor |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -292,7 +303,7 @@ def render(rows: list[dict], args: argparse.Namespace) -> str:
         lines.append(
             f"| {r['name']} | {r['dur_ours']:.4f} | {r['dur_ours0']:.4f} | {r['dur_top']:.4f} | "
             f"{rel_ours:+.2f}% | {rel:+.2f}% | {r['t_ours'] * 1e3:.2f} | "
-            f"{r['t_ours_rate'] * 1e3:.2f} | "
+            f"{r['t_ours_rate'][0] * 1e3:.2f} / {r['t_ours_rate'][1] * 1e3:.1f} | "
             f"{r['t_top'] * 1e3:.2f} | {r['t_ours'] / r['t_top']:.2f}x | {va(r['ours500'])} | "
             f"{va(r['ours5k'])} | {va(r['top500'])} | {va(r['top5k'])} | "
             f"{'-' if r['boundary'] is None else format(r['boundary'], '.4g')} |"
