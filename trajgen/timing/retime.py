@@ -121,8 +121,10 @@ def _jerk_profile(
         _, _, k = worst(peaks, target)
         return k * f.duration, f
 
-    # coarse scan over powers of two, extended while the best is at its edge
-    results = {c: trial(c) for c in (0.5, 1.0, 2.0)}
+    # coarse scan over powers of two, extended while the best is at its edge (from 1 and 2:
+    # a best at 1 brings 0.5 in, so the scan is the one from 0.5, 1, 2 less a trial when
+    # the best is at 2 or beyond)
+    results = {c: trial(c) for c in (1.0, 2.0)}
     best_c = min(results, key=lambda c: results[c][0])
     while best_c in (min(results), max(results)) and 1.0 / 16.0 < best_c < 16.0:
         c = best_c / 2.0 if best_c == min(results) else best_c * 2.0
