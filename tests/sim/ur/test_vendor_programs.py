@@ -73,6 +73,7 @@ class Observer:
     receive: object
     samples: list[Sample] = field(default_factory=list)
     _stop: threading.Event = field(default_factory=threading.Event)
+    _thread: threading.Thread | None = None
 
     def run(self) -> None:
         r = self.receive
@@ -95,6 +96,16 @@ class Observer:
     def stop(self) -> None:
         self._stop.set()
 
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self.run, daemon=True)
+        self._thread.start()
+
+    def freeze(self) -> None:
+        """Stop watching: the columns read afterwards all have the same samples."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+
     def column(self, name: str) -> np.ndarray:
         return np.array([getattr(s, name) for s in self.samples])
 
@@ -108,14 +119,12 @@ def observer(sim: URControllerSim) -> Iterator[Observer]:
     sim.reset()
     receive = rtde_receive.RTDEReceiveInterface(HOST)
     watcher = Observer(receive)
-    thread = threading.Thread(target=watcher.run, daemon=True)
-    thread.start()
+    watcher.start()
     try:
         assert wait_for(lambda: len(watcher.samples) > 2), "no data from the controller"
         yield watcher
     finally:
-        watcher.stop()
-        thread.join(2.0)
+        watcher.freeze()
         receive.disconnect()
 
 
@@ -181,13 +190,14 @@ def run_program(
 
 
 def rest_after_motion(watcher: Observer) -> None:
-    """Wait until the arm has been at rest for two packages."""
+    """Wait until the arm has been at rest for two packages, then stop watching."""
 
     def still() -> bool:
         tail = watcher.samples[-3:]
         return len(tail) == 3 and all(not np.any(s.qd) for s in tail)
 
     assert wait_for(still, timeout=10.0), "the arm did not come to rest"
+    watcher.freeze()
 
 
 def deceleration(times: np.ndarray, speed: np.ndarray) -> float:
