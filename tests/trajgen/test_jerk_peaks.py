@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -65,6 +65,9 @@ def test_filtered_sides_are_the_one_sided_limits(case: tuple) -> None:
 
 @settings(max_examples=20, deadline=None)
 @given(cases)
+# parabolas through a piece's ends and middle alone read these peaks 5e-6 and 1e-5 low
+@example((6, 6, True, 300, 0.8359375, True))
+@example((420, 5, True, 300, 0.046875, False))
 def test_exact_peaks_bound_a_dense_sample(case: tuple) -> None:
     """Screened on the table or not, the peaks are those of a dense sample (or above)."""
     path, data, raw, f = setup(*case)

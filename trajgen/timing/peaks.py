@@ -269,14 +269,62 @@ def exact_peaks(
             (wb, ab, jr, jl), (wm, am, jm), lo, lo + 1, np.arange(len(pieces)), smooth[pieces]
         )
     )
+    found = _refine(path, profile, per_axis, b, pieces, smooth[pieces], found)
     if len(ks):
         for side in ("left", "right"):
             _, gk, gpk, gppk = path.evaluate(ks, 3, side=side)
-            wk, ak, (jk,) = _magnitudes(
-                gk, gpk, gppk, sdm[nm:], sddm[nm:], (sdddm[nm:],), per_axis
-            )
+            wk, ak, (jk,) = _magnitudes(gk, gpk, gppk, sdm[nm:], sddm[nm:], (sdddm[nm:],), per_axis)
             found = [np.concatenate([f, x]) for f, x in zip(found, (wk, ak, jk), strict=True)]
     return float(np.max(found[0])), float(np.max(found[1])), float(np.max(found[2]))
+
+
+#: Pieces per quantity whose peak is re-measured on a finer sample, and the sample's points.
+_REFINE_PIECES = 24
+_REFINE_POINTS = 17
+
+
+def _refine(
+    path: QuaternionSpline,
+    profile: Profile,
+    per_axis: bool,
+    b: FloatArray,
+    pieces: NDArray[np.intp],
+    smooth: NDArray[np.bool_],
+    found: list[FloatArray],
+) -> list[FloatArray]:
+    """The per-piece peaks, with the highest pieces of each quantity re-measured finely.
+
+    A parabola through a piece's ends and middle is off by the cube of the piece's
+    length times the quantity's third derivative (relative errors up to ~1e-5 were seen
+    at the top of a jerk-limited loop, under its limit). The pieces that set each peak
+    are sampled at ``_REFINE_POINTS`` points and the parabola is taken through the
+    highest sample and its neighbours, which shrinks that error ~4000x (on a piece where
+    a knot is crossed, and the path's ``g''`` jumps, only the samples).
+    """
+    if not len(pieces):
+        return found
+    chosen = np.unique(np.concatenate([np.argsort(f)[-_REFINE_PIECES:] for f in found]))
+    p = pieces[chosen]
+    u = np.linspace(0.0, 1.0, _REFINE_POINTS)
+    t = (b[p, None] + (b[p + 1] - b[p])[:, None] * u[None, :]).ravel()
+    # the ends are breakpoints, where sdddot jumps: sample just inside them
+    inset = 1e-9 * (b[p + 1] - b[p])
+    t = np.clip(
+        t,
+        np.repeat(b[p] + inset, _REFINE_POINTS),
+        np.repeat(b[p + 1] - inset, _REFINE_POINTS),
+    )
+    s, sd, sdd, sddd = profile.eval(t)
+    _, g, gp, gpp = path.evaluate(_on_path(path, s), 3)
+    w, a, (j,) = _magnitudes(g, gp, gpp, sd, sdd, (sddd,), per_axis)
+    out = [f.copy() for f in found]
+    rows = np.arange(len(p))
+    for q, v in enumerate((w, a, j)):
+        v = v.reshape(len(p), _REFINE_POINTS)
+        k = np.clip(np.argmax(v, axis=1), 1, _REFINE_POINTS - 2)
+        top = _parabola_max(v[rows, k - 1], v[rows, k], v[rows, k + 1], smooth[chosen])
+        out[q][chosen] = np.maximum(out[q][chosen], np.maximum(top, v.max(axis=1)))
+    return out
 
 
 def _bounds(
@@ -349,7 +397,6 @@ class JetTable:
         w, a, (jr, jl) = _magnitudes(g, gp, gpp, sd, sdd, (sddd_r, sddd_l), per_axis)
         return float(np.max(w)), float(np.max(a)), max(float(np.max(jr)), float(np.max(jl)))
 
-
     def trial_peaks(self, raw: Pieces, w: float, per_axis: bool) -> tuple[float, float, float]:
         """:meth:`peaks` of ``Filtered(raw, w)`` from one evaluation of ``raw`` (for ranking).
 
@@ -372,8 +419,11 @@ class JetTable:
         big = hi + lo + local
         if raw.shift is not None:
             shift = float(raw.shift)
-            big = big + m * (raw.S[-1] + raw.S_lo[-1]) + shift * (
-                m * rel + raw.duration * m * (m - 1) / 2)
+            big = (
+                big
+                + m * (raw.S[-1] + raw.S_lo[-1])
+                + shift * (m * rel + raw.duration * m * (m - 1) / 2)
+            )
             pos = pos + m * shift
         end = raw.a + np.diff(raw.t) * raw.j  # each piece's acceleration at its end
         if periodic:
@@ -405,11 +455,14 @@ class JetTable:
         j0 = [jet[6 + q] * sd3 + jet[3 + q] * c for q in range(3)]
         jer = [[j0[q] + jet[q] * x3 for q in range(3)] for x3 in (jr, jl)]
         if per_axis:
+
             def size(v: list[FloatArray]) -> float:
                 return float(max(np.max(np.abs(x)) for x in v))
         else:
+
             def size(v: list[FloatArray]) -> float:
                 return math.sqrt(float(np.max(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])))
+
         return size(om), size(al), max(size(jer[0]), size(jer[1]))
 
 
