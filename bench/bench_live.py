@@ -10,10 +10,12 @@ save) and the transition (:func:`trajgen.timing.switch.plan_switch` from a movin
 the edited loop), against today's way of changing a loop, a stop on the old path plus a
 lead-in into the new loop (``Trajectory.stop_from`` + ``lead_in``).
 
-Part 2 (real time): ``sim-pan-tilt`` at 500 Hz on the real clock with a :class:`LivePlanner`
-(worker thread); `--edits` edits of the 8 keys are submitted while it runs. Reported: time
-from each edit to its first transition sample, ticks missed while the worker was planning,
-and ticks missed in the whole run.
+Part 2 (real time): ``sim-pan-tilt`` at 500 Hz (and 100 Hz) on the real clock with a
+:class:`LivePlanner` (planning process at each ``--nice``, or a worker thread); `--edits`
+edits of the 8 keys are submitted while it runs. Reported: time from each edit to its first
+transition sample and where it went (the record's stages), the planning compute (CPU in the
+planning process), ticks missed while the planner was busy and while it was not, and in the
+whole run. Every figure comes with CPU time (``time.process_time``) and the load average.
 
 The markdown table is printed and written to ``bench/results_live.md``.
 """
@@ -34,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 from trajgen.drivers import RealClock, Streamer, TickInfo
-from trajgen.drivers.live import LIVE_MARGIN, Edit, LivePlanner
+from trajgen.drivers.live import LIVE_MARGIN, Edit, LivePlanner, SwitchRecord
 from trajgen.sim.dynamixel.driver import SimPanTiltDriver
 
 from trajgen.limits import Limits
@@ -124,6 +126,78 @@ def compute_rows(repeats: int) -> list[str]:
     return rows
 
 
+class Clocked:
+    """CPU time (``time.process_time``) spent in wrapped functions, by name."""
+
+    def __init__(self) -> None:
+        self.cpu: dict[str, float] = {}
+
+    def wrap(self, owner: object, attr: str, name: str) -> None:
+        inner = getattr(owner, attr)
+
+        def timed(*args: object, **kwargs: object) -> object:
+            c0 = time.process_time()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                self.cpu[name] = self.cpu.get(name, 0.0) + time.process_time() - c0
+
+        setattr(owner, attr, timed)
+        self._undo = [*getattr(self, "_undo", []), (owner, attr, inner)]
+
+    def restore(self) -> None:
+        for owner, attr, inner in reversed(getattr(self, "_undo", [])):
+            setattr(owner, attr, inner)
+
+
+def split_rows(repeats: int) -> list[str]:
+    """Where the planning CPU goes (pan-tilt 8 keys at 500 Hz, the real-time part's loops):
+    the loop's spline, retime's solve, its sampling and verification at the rate; the
+    transition's search, its verification, the stop and lead-in (timing core), and the
+    driver's pre-flight."""
+    import importlib
+
+    rt = importlib.import_module("trajgen.timing.retime")  # the package's name is the function
+    sw = importlib.import_module("trajgen.timing.switch")
+
+    lim = Limits(0.5, 1.0)
+    old = plan(pan_tilt_keys(5), "catmull-rom", lim)
+    rows = []
+    with SimPanTiltDriver(limits=lim, rate=RATE) as head:
+        check = head.live_check()
+        for n in range(1, repeats + 1):
+            k = nudged_pan_tilt(5, n)
+            clock = Clocked()
+            clock.wrap(rt, "_verify_at_rate", "sampling + verification at the rate")
+            clock.wrap(sw, "_joined_ok", "transition verification")
+            clock.wrap(sw, "_via_stop", "stop + lead-in")
+            try:
+                c0 = time.process_time()
+                path = CatmullRom(k, closed=True)
+                c1 = time.process_time()
+                timing = retime(path, lim, rate=RATE, margin=LIVE_MARGIN)
+                new = timing.sample(RATE)
+                assert new.verify(lim).ok
+                c2 = time.process_time()
+                check(new)
+                c3 = time.process_time()
+                found = plan_switch(old, len(old) * n // (repeats + 1), new, lim, lim)
+                c4 = time.process_time()
+                check(found.transition)
+                c5 = time.process_time()
+            finally:
+                clock.restore()
+            ver = clock.cpu.get("sampling + verification at the rate", 0.0)
+            tver = clock.cpu.get("transition verification", 0.0)
+            stop = clock.cpu.get("stop + lead-in", 0.0)
+            rows.append(
+                f"| edit {n} | {(c1 - c0) * 1e3:.1f} | {(c2 - c1 - ver) * 1e3:.1f} | "
+                f"{ver * 1e3:.1f} | {(c3 - c2) * 1e3:.1f} | {found.kind} | "
+                f"{(c4 - c3 - tver - stop) * 1e3:.1f} | {tver * 1e3:.1f} | {stop * 1e3:.1f} | "
+                f"{(c5 - c4) * 1e3:.1f} | {(c5 - c0) * 1e3:.1f} |")
+    return rows
+
+
 def pan_tilt_keys(seed: int) -> Rotation:
     """8 camera directions (pan, tilt) of a pan-tilt head, no roll."""
     rng = np.random.default_rng(seed)
@@ -150,19 +224,48 @@ class PanTiltPlan:
         return plan(keys, "catmull-rom", self.lim, self.rate), self.lim
 
 
-def realtime(edits: int, rate: float, process: bool) -> list[str]:
+#: Stages shown in the "where the time goes" table (ms after the edit).
+SHOWN = ("read", "job sent", "worker start", "loop planned", "loop checked",
+         "transition planned", "transition checked", "result received", "order ready",
+         "switch tick due", "first transition sample")
+
+SUMMARY: list[str] = []  # the figures of item 2, one line per real-time run
+STAGE_ROWS: list[str] = []
+
+
+def _med_max(values: list[float]) -> str:
+    if not values:
+        return "-"
+    return f"{statistics.median(values):.1f} / {max(values):.1f}"
+
+
+def stage_row(name: str, records: tuple[SwitchRecord, ...]) -> str:
+    cells = []
+    for stage in SHOWN:
+        got = [dict(r.stages).get(stage) for r in records]
+        vals = [v * 1e3 for v in got if v is not None]
+        cells.append(f"{statistics.median(vals):.1f}" if vals else "-")
+    again = sum(any(n.endswith("(again)") for n, _ in r.stages) for r in records)
+    return f"| {name} | " + " | ".join(cells) + f" | {again} |"
+
+
+def realtime(edits: int, rate: float, process: bool, nice: int = 5) -> list[str]:
     lim = Limits(0.5, 1.0)
     with SimPanTiltDriver(limits=lim, rate=rate) as arm:
         k = pan_tilt_keys(5)
         traj = plan(k, "catmull-rom", lim, rate)
-        planner = LivePlanner(arm, PanTiltPlan(lim, rate), process=process)
+        planner = LivePlanner(arm, PanTiltPlan(lim, rate), process=process, nice=nice)
         stop = threading.Event()
         period = 1.0 / rate
         state: dict[str, float] = {"missed_planning": 0, "last": math.inf, "missed_idle": 0,
                                    "busy_s": 0.0, "idle_s": 0.0, "cpu0": math.nan,
                                    "thread0": math.nan, "cpu": 0.0, "thread": 0.0}
-        when = [int(rate * (3.0 + 2.5 * i)) for i in range(edits)]
-        end = when[-1] + int(rate * 3.5)
+        # an edit 2.5 s after the last, made while the loop runs (the stream can not switch
+        # out of a lead-in or a transition: an edit made then waits for it to end)
+        when = [int(rate * 3.0)]
+        end = [math.inf]
+
+        state_edits: list[int] = []
 
         def on_tick(info: TickInfo) -> None:
             gap = info.sent_at - state["last"]
@@ -178,22 +281,32 @@ def realtime(edits: int, rate: float, process: bool) -> list[str]:
                 state["busy_s" if busy else "idle_s"] += gap
             if gap > 1.5 * period:  # ticks without a send, while planning or not
                 state["missed_planning" if busy else "missed_idle"] += round(gap / period) - 1
-            if when and info.tick >= when[0]:
-                n = len(when)
-                when.pop(0)
-                planner.submit(Edit(f"edit {edits - n + 1}", payload=nudged_pan_tilt(5, n)))
-            if info.tick >= end:
+            if when and info.tick >= when[0] and info.phase == "loop" and not planner.pending:
+                n = len(state_edits)
+                state_edits.append(info.tick)
+                planner.submit(Edit(f"edit {n + 1}", payload=nudged_pan_tilt(5, edits - n)))
+                when[0] = info.tick + int(rate * 2.5)
+                if len(state_edits) == edits:
+                    when.clear()
+            if not when and info.phase == "loop" and not planner.pending and math.isinf(end[0]):
+                end[0] = info.tick + int(rate * 1.0)
+            if info.tick >= end[0] or info.tick > rate * 90.0:
                 stop.set()
 
         streamer = Streamer(arm, traj, lim, clock=RealClock(), loops=None, stop_event=stop,
                             on_tick=on_tick, live=planner, label="start")
+        load = os.getloadavg()[0]
+        cpu0 = time.process_time()
         with planner:
             report = streamer.run()
-    where = "worker process" if process else "worker thread (same process)"
-    rows = [f"| **{rate:g} Hz, {where}** | | | | | |"]
+        cpu_run = time.process_time() - cpu0
+        load = max(load, os.getloadavg()[0])
+    where = f"planning process (nice +{nice})" if process else "worker thread (same process)"
+    rows = [f"| **{rate:g} Hz, {where}, load average {load:.1f}** | | | | | |"]
     for record in report.switches:
         rows.append(f"| {record.new} | {record.kind} | {record.edit_to_transition * 1e3:.1f} | "
-                    f"{record.planning * 1e3:.1f} | {record.transition_planning * 1e3:.1f} | "
+                    f"{record.planning * 1e3:.1f} ({record.cpu[0] * 1e3:.1f} CPU) | "
+                    f"{record.transition_planning * 1e3:.1f} ({record.cpu[1] * 1e3:.1f} CPU) | "
                     f"{record.transition_duration:.3f} |")
     for refusal in planner.refusals:
         rows.append(f"| {refusal.label} | refused: {refusal.reason} | | | | |")
@@ -209,8 +322,21 @@ def realtime(edits: int, rate: float, process: bool) -> list[str]:
                 "in the "
                 f"whole run: {report.missed_deadlines} of {report.samples_sent} "
                 f"(lateness p99 {report.lateness_p99 * 1e3:.2f} ms, max "
-                f"{report.lateness_max * 1e3:.1f} ms); host pauses resumed: {report.resumes} | | | "
-                "| | |")
+                f"{report.lateness_max * 1e3:.1f} ms); host pauses resumed: {report.resumes}; "
+                f"CPU of the streaming process {cpu_run:.1f} s in "
+                f"{report.samples_sent / rate:.1f} s | | | | | |")
+    recs = report.switches
+    name = f"{rate:g} Hz, {where}"
+    STAGE_ROWS.append(stage_row(name, recs))
+    SUMMARY.append(
+        f"| {name} | {load:.1f} | {len(recs)} of {edits} "
+        f"({sum(r.kind == 'direct' for r in recs)} direct) | "
+        f"{_med_max([r.edit_to_transition * 1e3 for r in recs])} | "
+        f"{state['missed_planning']:.0f} in {state['busy_s']:.2f} s ({busy_rate:.1f}/s) vs "
+        f"{idle_rate:.1f}/s not planning | "
+        f"{_med_max([r.cpu[0] * 1e3 for r in recs])} | "
+        f"{_med_max([r.cpu[1] * 1e3 for r in recs])} | "
+        f"{_med_max([(r.cpu[0] + r.cpu[1]) * 1e3 for r in recs])} |")
     return rows
 
 
@@ -223,6 +349,8 @@ def main() -> None:
                     help="sys.setswitchinterval for the real-time part (s)")
     ap.add_argument("--where", nargs="+", default=["process", "thread"],
                     choices=["process", "thread"], help="where the live planner plans")
+    ap.add_argument("--nice", type=int, nargs="+", default=[5],
+                    help="niceness added to the planning process (one run each)")
     args = ap.parse_args()
     if args.switch_interval is not None:
         sys.setswitchinterval(args.switch_interval)
@@ -240,13 +368,43 @@ def main() -> None:
         "|---|---|---|---|---|---|",
         *(compute_rows(args.repeats) if args.repeats else []),
         "",
+        "## where the planning CPU goes: sim-pan-tilt loops, 8 keys (Catmull-Rom), 500 Hz",
+        "",
+        "CPU ms (``time.process_time``), one process; retime's solve and its sampling and "
+        "verification at the rate (trajgen/timing/retime.py, ``_verify_at_rate``) are the "
+        "timing core's, the stop + lead-in too (``stop_from``, ``lead_in``).",
+        "",
+        "| edit | spline | retime: solve | retime: sampling + verification at the rate | "
+        "loop pre-flight | transition | transition search | transition verification | "
+        "stop + lead-in | transition pre-flight | all |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+        *(split_rows(args.repeats) if args.repeats else []),
+        "",
         "## real time: sim-pan-tilt, 8 keys (Catmull-Rom), edits of about 2 degrees per key",
         "",
         "| edit | kind | edit to first transition sample (ms) | loop plan + pre-flight (ms) | "
         "transition + pre-flight (ms) | transition (s) |",
         "|---|---|---|---|---|---|",
         *[row for rate in args.rates for where in args.where
-          for row in realtime(args.edits, rate, where == "process")],
+          for nice in (args.nice if where == "process" else [0])
+          for row in realtime(args.edits, rate, where == "process", nice)],
+    ]
+    lines[lines.index("## real time: sim-pan-tilt, 8 keys (Catmull-Rom), edits of about 2 "
+                      "degrees per key"):0] = [
+        "## the three figures of item 2 (median / worst over the edits)",
+        "",
+        "| run | load average | switched | edit to first transition sample (ms) | ticks "
+        "missed while planning | loop CPU (ms) | transition CPU (ms) | planning CPU, both "
+        "(ms) |",
+        "|---|---|---|---|---|---|---|---|",
+        *SUMMARY,
+        "",
+        "## where the time goes: ms after the edit (median over the edits)",
+        "",
+        "| run | " + " | ".join(SHOWN) + " | planned again |",
+        "|---|" + "---|" * (len(SHOWN) + 1),
+        *STAGE_ROWS,
+        "",
     ]
     text = "\n".join(lines) + "\n"
     print(text)

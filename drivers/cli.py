@@ -13,7 +13,9 @@ import io
 import json
 import logging
 import math
+import os
 import signal
+import statistics
 import threading
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -439,7 +441,7 @@ class _Live:
         self.planner = LivePlanner(driver, plan, synchronous=bool(args.fast),
                                    on_event=self.event, process=not args.fast)
         self.watcher = FileWatcher(self.path)
-        self.every = max(1, round(rate * 0.1))  # look at the file every 0.1 s of stream time
+        self.every = max(1, round(rate * 0.01))  # look at the file every 10 ms of stream time
         self.tty = out.isatty()
         self.progress = progress  # the run's progress line, fed every tick
         self.refused = 0
@@ -456,7 +458,7 @@ class _Live:
             self.missed_planning += round(gap / self.period) - 1
         if info.tick % self.every == 0 and self.watcher.check():
             label = f"{self.path.name} #{self.watcher.changes}"
-            self.planner.submit(Edit(label, payload=self.path))
+            self.planner.submit(Edit(label, payload=self.path, edited=self.watcher.edited_at))
             with self.lock:
                 start = "\r\x1b[K" if self.tty else ""
                 self.out.write(f"{start}{self.path} changed: planning {label}\n")
@@ -473,20 +475,26 @@ class _Live:
             else:
                 self.out.write(f"{start}switched {event.old} -> {event.new}: {event.kind}, "
                                f"transition {event.transition_duration:.3f} s; "
-                               f"{event.edit_to_transition * 1e3:.0f} ms from the edit\n")
+                               f"{event.edit_to_transition * 1e3:.0f} ms from the save "
+                               f"(planning CPU {event.cpu[0] * 1e3:.0f} ms loop + "
+                               f"{event.cpu[1] * 1e3:.0f} ms transition)\n")
                 self.out.flush()
 
     def summary(self, report: StreamReport) -> str:
         """The closing note: the figures of a live run."""
         records = report.switches
-        line = (f"live edits: {len(records)} switch(es), {self.refused} refused; deadlines "
-                f"missed while planning: {self.missed_planning} (in the whole run: "
-                f"{report.missed_deadlines})")
+        line = (f"live edits: {len(records)} switch(es), {self.refused} refused; tick periods "
+                f"lost to late sends while planning: {self.missed_planning} "
+                f"(deadlines missed in the whole run: {report.missed_deadlines})")
         if records:
-            worst_edit = max(r.edit_to_transition for r in records)
-            worst_plan = max(r.planning for r in records)
-            worst_tr = max(r.transition_planning for r in records)
-            line += (f"; edit to first transition sample up to {worst_edit * 1e3:.0f} ms; "
-                     f"planning up to {worst_plan * 1e3:.0f} ms (loop) + "
-                     f"{worst_tr * 1e3:.0f} ms (transition)")
+            def ms(values: list[float]) -> str:  # median and worst
+                return f"{statistics.median(values) * 1e3:.0f} ms (worst {max(values) * 1e3:.0f})"
+
+            line += (f"; save to first transition sample "
+                     f"{ms([r.edit_to_transition for r in records])}; planning CPU "
+                     f"{ms([r.cpu[0] + r.cpu[1] for r in records])}: loop "
+                     f"{ms([r.cpu[0] for r in records])} + transition "
+                     f"{ms([r.cpu[1] for r in records])}; wall "
+                     f"{ms([r.planning + r.transition_planning for r in records])}; "
+                     f"load average {os.getloadavg()[0]:.1f}")
         return line
