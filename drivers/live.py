@@ -12,11 +12,12 @@ per loop tick with where it is; that call never blocks (unless the planner was m
 1. the planner thread does the cheap part here (reads the file, tightens its limits to the
    device) and takes the stream's position from the next ``poll``;
 2. the planning process plans the new loop (spline, timing, samples, verification), then the
-   transition (:func:`trajgen.timing.switch.plan_switch`) from a switch tick `lead` seconds
-   ahead of *the time the loop is ready* (planned again from further ahead if it would arrive
-   late), and, for a finite run, the final stop of the new loop; and runs the driver's
-   picklable pre-flight (``driver.live_check()``) of each. A driver without one has
-   ``driver.check_plan`` called from the planner thread;
+   transition (:func:`trajgen.timing.switch.plan_switch`) from a switch tick as far ahead
+   of *the time the loop is ready* as its last transitions took to plan, `lead` at least
+   (planned again from further ahead if it would arrive late), and, for a finite run, the
+   final stop of the new loop; and runs the driver's picklable pre-flight
+   (``driver.live_check()``) of each. A driver without one has ``driver.check_plan`` called
+   from the planner thread;
 3. ``poll`` returns the :class:`SwitchOrder` on the tick whose sample it replaces; the
    streamer sends the transition, then the new loop. A switch that arrived late anyway is
    asked again from further ahead (`lead` doubled, up to :data:`MAX_LEAD`).
@@ -49,6 +50,7 @@ from scipy.spatial.transform import Rotation
 from trajgen.drivers.base import Driver, TrajectoryLike
 from trajgen.drivers.live_keys import LIVE_MARGIN, KeyframePlanner, keyframe_planner
 from trajgen.drivers.live_worker import (
+    WORKER_NICE,
     InlineRunner,
     Outcome,
     PlanningProcess,
@@ -66,6 +68,7 @@ from trajgen.trajectory import Trajectory
 __all__ = [
     "DEFAULT_LEAD",
     "LIVE_MARGIN",
+    "STAGES",
     "Edit",
     "KeyframePlanner",
     "LivePlanner",
@@ -80,10 +83,16 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-#: How far ahead of the running sample a switch is first asked for (s).
-DEFAULT_LEAD = 0.05
+#: How far ahead of the running sample a switch is asked for at least (s); the planning
+#: process adds what planning the transition takes (in real time).
+DEFAULT_LEAD = 0.02
 #: The longest look-ahead asked for after switches that arrived too late (s).
 MAX_LEAD = 5.0
+#: The steps of an edit that :attr:`SwitchRecord.stages` times, in order (a transition
+#: planned again, after one that would have arrived late, adds its steps as "... (again)").
+STAGES = ("edit", "submitted", "read", "job sent", "worker start", "loop planned",
+          "loop checked", "transition planned", "transition checked", "result received",
+          "order ready", "switch tick due", "first transition sample")
 
 #: ``plan(payload) -> (trajectory, limits)``: how an edit's payload (e.g. keyframes) is planned.
 PlanFunction = Callable[[Any], tuple[Trajectory, Limits]]
@@ -126,6 +135,9 @@ class Edit:
         Anything the planner's `plan` function turns into ``(trajectory, limits)`` (keyframes).
     phase : {"auto", "nearest", "same"}
         How the entry phase is chosen (:mod:`trajgen.timing.switch`).
+    edited : float, optional
+        When the edit was made (``time.perf_counter()``; e.g. a file's modification time),
+        if before it was submitted: the edit's latency is measured from there.
     """
 
     label: str
@@ -133,6 +145,7 @@ class Edit:
     limits: Limits | None = None
     payload: Any = None
     phase: PhaseChoice = "auto"
+    edited: float | None = None
 
     def __post_init__(self) -> None:
         if (self.trajectory is None) == (self.payload is None):
@@ -174,6 +187,8 @@ class SwitchOrder:
     submitted: float
     planning: float
     transition_planning: float
+    stamps: tuple[tuple[str, float], ...] = ()
+    cpu: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -197,6 +212,11 @@ class SwitchRecord:
         Compute time of the new loop: spline, timing, samples, verification, pre-flight (s).
     transition_planning : float
         Compute time of the transition and its pre-flight (s).
+    stages : tuple of (str, float)
+        When each step of the edit ended, in seconds after the edit (:data:`STAGES`).
+    cpu : tuple of float
+        CPU time (s) of the new loop and of the transition (with their pre-flight) where they
+        were planned.
     """
 
     time: float
@@ -208,6 +228,8 @@ class SwitchRecord:
     edit_to_transition: float
     planning: float
     transition_planning: float
+    stages: tuple[tuple[str, float], ...] = ()
+    cpu: tuple[float, float] = (0.0, 0.0)
 
     @staticmethod
     def lines(plan: str, switches: tuple[SwitchRecord, ...], samples: int) -> list[str]:
@@ -248,6 +270,8 @@ class _Ready:
     phase: PhaseChoice
     submitted: float
     planning: float
+    stamps: list[tuple[str, float]]
+    cpu: float
 
 
 @dataclass
@@ -287,8 +311,9 @@ class LivePlanner:
         runs in the planning process; else ``plan`` and the payload are sent there as they
         are (they must pickle; otherwise they are planned in the planner's thread).
     lead : float, optional
-        Seconds ahead (of the time a transition is planned) a switch is first asked for.
-        Default :data:`DEFAULT_LEAD`.
+        Seconds ahead (of the time a transition is planned) a switch is asked for at least;
+        in real time the planning process adds what its transitions take. Default
+        :data:`DEFAULT_LEAD`.
     synchronous : bool, optional
         Let :meth:`poll` wait for the planner (for virtual-time streams, where waiting costs no
         stream time; never with a real clock). Default False.
@@ -299,6 +324,9 @@ class LivePlanner:
         Plan in a worker process (default True): planning then never holds the streaming
         process's interpreter lock. It is started here and :meth:`attach` waits until it is
         ready, so its start-up is not part of any edit. False plans in the planner's thread.
+    nice : int, optional
+        Added to the planning process's niceness (default
+        :data:`~trajgen.drivers.live_worker.WORKER_NICE`: the stream gets the CPU first).
     """
 
     def __init__(
@@ -310,6 +338,7 @@ class LivePlanner:
         synchronous: bool = False,
         on_event: Callable[[SwitchRecord | Refusal], None] | None = None,
         process: bool = True,
+        nice: int = WORKER_NICE,
     ) -> None:
         if not isinstance(driver, Driver):
             raise TypeError(f"driver must be a drivers.Driver, got {type(driver).__name__}")
@@ -328,9 +357,10 @@ class LivePlanner:
         self._switches: list[SwitchRecord] = []
         self._refusals: list[Refusal] = []
         self._pending = False  # fast path for poll(): anything to look at?
+        self._submitted = math.nan  # when the last edit was submitted
         self._position: tuple[LoopPosition, float, int] | None = None  # (where, when, seq seen)
         self._switch_interval: float | None = None
-        self._runner: PlanningProcess | InlineRunner = PlanningProcess() if process else \
+        self._runner: PlanningProcess | InlineRunner = PlanningProcess(nice) if process else \
             InlineRunner()
         self._ship_plan = process and plan is not None and not hasattr(plan, "prepare") and \
             _pickles(plan)
@@ -358,7 +388,9 @@ class LivePlanner:
             if self._state.edit is not None:
                 _log.info("edit %s superseded by %s before planning", self._state.edit[1].label,
                           edit.label)
-            self._state.edit = (self._seq, edit, time.perf_counter())
+            now = time.perf_counter()
+            self._state.edit = (self._seq, edit, now if edit.edited is None else edit.edited)
+            self._submitted = now
             self._pending = True  # poll() now records where the stream is
             self._cond.notify_all()
             return self._seq
@@ -470,10 +502,8 @@ class LivePlanner:
                     s.order = None
                     s.ready = None
                     self._pending = self._anything(s)
-                    # next time ask as far ahead as this transition took to plan, and then some
-                    if not self._synchronous:
-                        self._lead = min(MAX_LEAD,
-                                         max(self._lead0, 2.0 * order.transition_planning))
+                    # the planning process adds what its transitions take to the lead itself
+                    self._lead = self._lead0
                     return order
                 elif position.trajectory is not order.old or order.switch.index < position.index:
                     s.order = None  # too late (or the loop changed): ask again further ahead
@@ -508,6 +538,8 @@ class LivePlanner:
     def switched(self, order: SwitchOrder, at: float) -> SwitchRecord:
         """The streamer sent the first transition sample of `order` at stream time `at`."""
         sw = order.switch
+        now = time.perf_counter()
+        stages = sorted([*order.stamps, ("first transition sample", now)], key=lambda x: x[1])
         record = SwitchRecord(
             time=at,
             old=order.old_label,
@@ -515,13 +547,17 @@ class LivePlanner:
             kind=sw.kind,
             transition_duration=sw.duration,
             phase=sw.phase,
-            edit_to_transition=time.perf_counter() - order.submitted,
+            edit_to_transition=now - order.submitted,
             planning=order.planning,
             transition_planning=order.transition_planning,
+            stages=tuple((name, t - order.submitted) for name, t in stages),
+            cpu=order.cpu,
         )
         self._label = order.label
         self._switches.append(record)
         _log.info("switched: %s", record.format())
+        _log.debug("%s: ms after the edit: %s", order.label,
+                   ", ".join(f"{name} {t * 1e3:.1f}" for name, t in record.stages))
         if self._on_event is not None:
             self._on_event(record)
         return record
@@ -628,8 +664,10 @@ class LivePlanner:
         if self._start_error is not None:
             raise WorkerDied(self._start_error)
         start = time.perf_counter()
+        stamps = [("edit", submitted), ("submitted", self._submitted)]
         try:
             job, ready = self._loop_job(edit)
+            stamps.append(("read", time.perf_counter()))
             where = self._where(seq)
             check = self._driver.live_check()
         except (TrajgenError, ValueError, TypeError) as exc:
@@ -641,8 +679,10 @@ class LivePlanner:
                                        edit.phase, self._loops,
                                        None if self._synchronous else where[1], self._lead)
         here = time.perf_counter() - start
+        stamps.append(("job sent", time.perf_counter()))
         out: Outcome = self._runner.run(run_edit, job, ready, transition, check)
         start = time.perf_counter()
+        stamps += [*out.stamps, ("result received", start)]
         _log.debug("%s: planned in %.1f ms here + %.1f ms (loop) + %.1f ms (switch at %s) "
                    "there, %.1f ms after the edit", edit.label, here * 1e3, out.loop_seconds * 1e3,
                    out.transition_seconds * 1e3, out.switch and out.switch.index,
@@ -659,7 +699,7 @@ class LivePlanner:
             return
         planning = out.loop_seconds + here + time.perf_counter() - start
         ready_plan = _Ready(seq, edit.label, out.trajectory, out.limits, edit.phase, submitted,
-                            planning)
+                            planning, stamps, out.loop_cpu)
         with self._cond:
             if self._state.edit is not None:
                 return  # superseded while planning: the newer edit is next
@@ -667,10 +707,10 @@ class LivePlanner:
             if where is not None:
                 self._state.asked = seq  # its transition is planned already: poll() waits
         if where is not None:
-            self._order(ready_plan, out, where[0], self._label, check)
+            self._order(ready_plan, out, where[0], self._label, check, stamps)
 
     def _order(self, ready: _Ready, out: Outcome, pos: LoopPosition, old_label: str,
-               check: Any) -> None:
+               check: Any, stamps: list[tuple[str, float]]) -> None:
         """Turn a planned transition into the order poll() hands the streamer."""
         start = time.perf_counter()
         if out.refused is not None:
@@ -701,6 +741,8 @@ class LivePlanner:
             submitted=ready.submitted,
             planning=ready.planning,
             transition_planning=out.transition_seconds + time.perf_counter() - start,
+            stamps=(*stamps, ("order ready", time.perf_counter())),
+            cpu=(ready.cpu, out.transition_cpu),
         )
         with self._cond:
             if self._state.ready is ready and self._state.edit is None:
@@ -714,14 +756,17 @@ class LivePlanner:
                 return  # obsolete: a newer edit is waiting
         ready, pos = req.ready, req.position
         check = self._driver.live_check()
-        # far enough ahead for the transition to be planned in time (in virtual time the
-        # stream waits for it: then as is)
-        lead = self._lead if self._synchronous else max(self._lead, 2.0 * ready.planning + 0.02)
+        # the planning process asks far enough ahead for the transition to be planned in time
+        # (in virtual time the stream waits for it: `lead` as is)
         job = TransitionJob(pos.trajectory, req.index, pos.limits, ready.phase,
-                            req.loops, None if self._synchronous else req.since, lead)
+                            req.loops, None if self._synchronous else req.since, self._lead)
+        sent = time.perf_counter()
         out: Outcome = self._runner.run(run_transition, ready.trajectory, ready.limits, job,
                                         check)
-        self._order(ready, out, pos, req.old_label, check)
+        again = [("transition asked", req.since), ("job sent", sent), *out.stamps,
+                 ("result received", time.perf_counter())]
+        stamps = [*ready.stamps, *((f"{name} (again)", t) for name, t in again)]
+        self._order(ready, out, pos, req.old_label, check, stamps)
 
 
 def _pickles(obj: object) -> bool:
