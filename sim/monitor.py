@@ -51,11 +51,22 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 from trajgen.drivers.validate import positive
+from trajgen.sim.monitor_batch import (
+    Batch,
+    CommandState,
+    Entry,
+    evaluate,
+)
+from trajgen.sim.monitor_batch import as_floats as _floats
+from trajgen.sim.monitor_batch import rotvec_between as _rotvec_between
+from trajgen.sim.monitor_batch import unit_quaternion as _unit_quaternion
+from trajgen.sim.monitor_batch import vector3 as _vector3
 from trajgen.sim.monitor_records import Hold, LimitsLike, LimitViolation, Peak, Violation
 
 __all__ = [
     "DEFAULT_AXIS_NAMES",
     "DEFAULT_JOINT_NAMES",
+    "MONITOR_BATCH",
     "Hold",
     "LimitMonitor",
     "LimitViolation",
@@ -80,6 +91,10 @@ DEFAULT_AXIS_NAMES: tuple[str, str] = ("pan", "tilt")
 
 _WORLD_AXES = ("x", "y", "z")
 
+#: Checks the simulated drivers queue before evaluating them together (``batch``); a dry
+#: run raising at the first violation checks each at once.
+MONITOR_BATCH = 4096
+
 
 def _non_negative(value: float, name: str) -> float:
     v = float(value)
@@ -95,59 +110,6 @@ def _limit_vector(values: npt.ArrayLike | None, n: int, name: str) -> FloatArray
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
         raise ValueError(f"{name} must be positive finite values, got {values!r}")
     return arr
-
-
-def _floats(values: npt.ArrayLike, n: int, name: str, what: str) -> list[float]:
-    """``values`` as ``n`` finite Python floats (a new list; cheap for a float64 row or a list
-    of floats), else ValueError."""
-    out: list[float]
-    if (isinstance(values, np.ndarray) and type(values) is np.ndarray
-            and values.shape == (n,) and values.dtype == np.float64):
-        out = values.tolist()
-    elif isinstance(values, list) and len(values) == n:
-        try:
-            out = list(map(float, values))
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} must be {what}, got {values!r}") from None
-    else:
-        arr = np.asarray(values, dtype=float)
-        if arr.shape != (n,):
-            raise ValueError(f"{name} must be {what}, got shape {arr.shape}")
-        out = arr.tolist()
-    if not all(map(math.isfinite, out)):
-        raise ValueError(f"{name} must be {what}, got a non-finite value")
-    return out
-
-
-def _unit_quaternion(values: npt.ArrayLike, name: str) -> list[float]:
-    x, y, z, w = _floats(values, 4, name, "4 finite values (x, y, z, w)")
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if norm == 0.0:
-        raise ValueError(f"{name} must not be zero")
-    return [x / norm, y / norm, z / norm, w / norm]
-
-
-def _vector3(values: npt.ArrayLike | None, name: str) -> list[float] | None:
-    if values is None:
-        return None
-    return _floats(values, 3, name, "3 finite values")
-
-
-def _rotvec_between(q: list[float], p: list[float]) -> list[float]:
-    """Rotation vector (rad) of ``q p^-1`` (short arc), plain floats."""
-    x1, y1, z1, w1 = q
-    x2, y2, z2, w2 = -p[0], -p[1], -p[2], p[3]
-    x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
-    y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
-    z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
-    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
-    if w < 0.0:
-        x, y, z, w = -x, -y, -z, -w
-    n = math.sqrt(x * x + y * y + z * z)
-    if n == 0.0:
-        return [0.0, 0.0, 0.0]
-    f = 2.0 * math.atan2(n, w) / n
-    return [x * f, y * f, z * f]
 
 
 class LimitMonitor:
@@ -182,6 +144,14 @@ class LimitMonitor:
         the carried acceleration (default 0.02, see the module notes).
     max_recorded : int or None, optional
         Keep at most this many violations (the first ones); :attr:`violation_count` counts all.
+    batch : int or None, optional
+        Queue the checks and evaluate them vectorised, up to this many calls at a time
+        (:mod:`trajgen.sim.monitor_batch`: the same checks, peaks and violations, in the same
+        order, as checking call by call). The ``check_*`` methods then return an empty list;
+        whatever reads the results (the properties, :meth:`peaks`, :meth:`summary`) or
+        changes the state (:meth:`reset`, :meth:`hold`, :meth:`clear`) evaluates the queue
+        first, as does :meth:`flush`. Not with `raise_on_first`, which must raise at the
+        call. Default None: every call is checked at once.
     """
 
     def __init__(
@@ -199,6 +169,7 @@ class LimitMonitor:
         tolerance: float = 1e-6,
         fd_tolerance: float = 0.02,
         max_recorded: int | None = 10_000,
+        batch: int | None = None,
     ) -> None:
         self._limits = limits
         if limits is not None:
@@ -241,6 +212,22 @@ class LimitMonitor:
         self._labels: dict[str, tuple[str, str]] = {}
         self._checked = 0
         self._stream: tuple[int, float] | None = None
+        self._queue: list[Entry] | None = None
+        self._queued = 0
+        if batch is not None:
+            if isinstance(batch, bool) or int(batch) < 1:
+                raise ValueError(f"batch must be a positive int or None, got {batch!r}")
+            if self._raise:
+                raise ValueError("batch cannot be used with raise_on_first (it raises at the call)")
+            self._queue, self._batch = [], int(batch)
+            self._batch_cfg = Batch(
+                None if limits is None else float(limits.max_angular_velocity),
+                None if limits is None else float(limits.max_angular_acceleration),
+                None if limits is None or limits.max_angular_jerk is None
+                else float(limits.max_angular_jerk),
+                False if limits is None else bool(limits.per_axis), self._tol, self._fd_tol,
+                self._joint_names, self._qd_list, self._qdd_list, self._axis_names,
+                self._axis_v_list, self._axis_a_list, self._labels)
         self.reset()
 
     # ----------------------------------------------------------------- state
@@ -259,6 +246,7 @@ class LimitMonitor:
             is differenced against zero (a stream that starts at speed is an acceleration
             step).
         """
+        self.flush()
         self._prev_q: list[float] | None = None
         self._prev_w: list[float] | None = None
         self._prev_a: list[float] | None = None
@@ -279,6 +267,7 @@ class LimitMonitor:
 
     def clear(self) -> None:
         """Forget violations, peaks and the previous command."""
+        self.flush()
         self._violations = []
         self._holds = []
         self._hold_count = 0
@@ -302,15 +291,18 @@ class LimitMonitor:
     @property
     def violations(self) -> tuple[Violation, ...]:
         """Recorded violations, in the order found (at most ``max_recorded``)."""
+        self.flush()
         return tuple(self._violations)
 
     @property
     def violation_count(self) -> int:
         """Number of violations found (recorded or not)."""
+        self.flush()
         return self._count
 
     def violation_counts(self) -> dict[str, int]:
         """Quantity -> number of violations found (recorded or not)."""
+        self.flush()
         return dict(self._counts)
 
     @property
@@ -331,15 +323,18 @@ class LimitMonitor:
     @property
     def commands_checked(self) -> int:
         """Number of :meth:`check_command` calls."""
+        self.flush()
         return self._checked
 
     @property
     def first_violation(self) -> Violation | None:
         """The earliest recorded violation, or None."""
+        self.flush()
         return self._violations[0] if self._violations else None
 
     def peaks(self) -> dict[str, Peak]:
         """The largest ``value / limit`` of each checked quantity (a copy)."""
+        self.flush()
         return dict(self._peaks)
 
     def peak_ratios(self) -> dict[str, tuple[float, float]]:
@@ -379,6 +374,7 @@ class LimitMonitor:
             the held orientation.
         """
         seconds = _non_negative(duration, "duration")
+        self.flush()
         w = self._prev_w
         speed = 0.0 if w is None else math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
         record = Hold(float(t), seconds, speed, index)
@@ -427,16 +423,20 @@ class LimitMonitor:
         LimitViolation
             With ``raise_on_first=True``, at the first violation.
         """
-        time = float(t)
-        q = _unit_quaternion(quat_xyzw, "quat_xyzw")
-        w = _vector3(angular_velocity, "angular_velocity")
-        a = _vector3(angular_acceleration, "angular_acceleration")
         if dt is None:
             h = 1.0 / self._rate
         elif type(dt) is float and 0.0 < dt < math.inf:
             h = dt
         else:
             h = positive(dt, "dt")
+        if self._queue is not None:
+            self._enqueue(("c", float(t), quat_xyzw, angular_velocity, angular_acceleration, h,
+                           index, self._stream))
+            return []
+        time = float(t)
+        q = _unit_quaternion(quat_xyzw, "quat_xyzw")
+        w = _vector3(angular_velocity, "angular_velocity")
+        a = _vector3(angular_acceleration, "angular_acceleration")
         self._checked += 1
         found: list[Violation] = []
 
@@ -520,6 +520,9 @@ class LimitMonitor:
             suffix = f" ({label})" if label else ""
             quantities = ("joint velocity" + suffix, "joint acceleration" + suffix)
             self._labels[label] = quantities
+        if self._queue is not None:
+            self._enqueue(("j", label, time, q, qd, qdd, index, self._stream))
+            return []
         found: list[Violation] = []
         if q is not None:
             _floats(q, n, "q", f"{n} finite values")  # only validated
@@ -572,6 +575,12 @@ class LimitMonitor:
             suffix = f" ({label})" if label else ""
             quantities = ("axis velocity" + suffix, "axis acceleration" + suffix)
             self._labels[key] = quantities
+        if self._queue is not None:
+            both = pan_acceleration is not None and tilt_acceleration is not None
+            self._enqueue(("x", label, time, [pan_rate, tilt_rate],
+                           [pan_acceleration, tilt_acceleration] if both else None, index,
+                           self._stream))
+            return []
         found: list[Violation] = []
         rates = [abs(float(pan_rate)), abs(float(tilt_rate))]
         if not (math.isfinite(rates[0]) and math.isfinite(rates[1])):
@@ -624,8 +633,65 @@ class LimitMonitor:
         if not math.isfinite(v):
             raise ValueError(f"value must be finite, got {value!r}")
         lim = positive(limit, "limit")
+        if self._queue is not None:
+            self._enqueue(("v", float(t), quantity, axis, v, lim, unit, index, self._stream))
+            return []
         return self._check_list(float(t), quantity, (axis,), [abs(v)], [lim], unit, self._tol,
                                 index)
+
+    # ----------------------------------------------------------------- batches
+
+    def flush(self) -> None:
+        """Evaluate the queued checks (with `batch`; nothing to do otherwise)."""
+        queue = self._queue
+        if not queue:
+            return
+        self._queue = []
+        state = CommandState(self._prev_q, self._prev_w, self._prev_a, self._prev_carried_a)
+        outcome = evaluate(queue, self._batch_cfg, state)
+        if outcome is None:  # not vectorisable: call by call (raises what a call raises)
+            self._replay(queue)
+            return
+        s = outcome.state
+        self._prev_q, self._prev_w, self._prev_a, self._prev_carried_a = s.q, s.w, s.a, \
+            s.carried_a
+        self._checked += sum(1 for e in queue if e[0] == "c")
+        for quantity, (ratio, _, peak) in outcome.peaks.items():
+            old = self._peaks.get(quantity)
+            if old is None or ratio > old.ratio:
+                self._peaks[quantity] = peak
+        for violation in outcome.violations:
+            self._count += 1
+            self._counts[violation.quantity] = self._counts.get(violation.quantity, 0) + 1
+            self._record(violation)
+
+    def _enqueue(self, entry: Entry) -> None:
+        assert self._queue is not None
+        self._queue.append(entry)
+        if len(self._queue) >= self._batch:
+            self.flush()
+
+    def _replay(self, queue: list[Entry]) -> None:
+        saved, self._queue = self._queue, None
+        where = self._stream
+        try:
+            for entry in queue:
+                kind, self._stream = entry[0], entry[-1]
+                if kind == "c":
+                    self.check_command(entry[1], entry[2], entry[3], entry[4], dt=entry[5],
+                                       index=entry[6])
+                elif kind == "j":
+                    self.check_joints(entry[2], entry[3], entry[4], entry[5], label=entry[1],
+                                      index=entry[6])
+                elif kind == "x":
+                    acc = entry[4] or (None, None)
+                    self.check_axes(entry[2], entry[3][0], entry[3][1], pan_acceleration=acc[0],
+                                    tilt_acceleration=acc[1], label=entry[1], index=entry[5])
+                else:
+                    self.check_value(entry[1], entry[2], entry[3], entry[4], entry[5],
+                                     unit=entry[6], index=entry[7])
+        finally:
+            self._queue, self._stream = saved, where
 
     # ----------------------------------------------------------------- internals
 

@@ -36,7 +36,7 @@ from trajgen.drivers.dynamixel.geometry import (
 from trajgen.drivers.validate import check_rate, positive
 from trajgen.sim.base import SimDeviceReport, SimDriverBase
 from trajgen.sim.dynamixel.head import SimPanTilt, TiltOutOfRange
-from trajgen.sim.monitor import LimitMonitor, LimitsLike
+from trajgen.sim.monitor import MONITOR_BATCH, LimitMonitor, LimitsLike
 
 from trajgen.limits import Limits
 
@@ -154,6 +154,7 @@ class SimPanTiltDriver(SimDriverBase):
             rate=rate_value,
             raise_on_first=raise_on_violation,
             fd_tolerance=fd_tolerance,
+            batch=None if raise_on_violation else MONITOR_BATCH,
         )
         super().__init__(rate_value, monitor)
         self._camera_axis = np.array(camera_axis, dtype=float)

@@ -37,7 +37,7 @@ from trajgen.drivers.ur.preflight import (
 )
 from trajgen.drivers.validate import check_rate, positive
 from trajgen.sim.base import SimDeviceReport, SimDriverBase
-from trajgen.sim.monitor import LimitMonitor, LimitsLike
+from trajgen.sim.monitor import MONITOR_BATCH, LimitMonitor, LimitsLike
 from trajgen.sim.ur.arm import SimArm
 
 #: A planned solution is reused only this close (rad, every joint) to the arm's joints.
@@ -143,6 +143,7 @@ class SimArmDriver(SimDriverBase):
             rate=rate_value,
             raise_on_first=raise_on_violation,
             fd_tolerance=fd_tolerance,
+            batch=None if raise_on_violation else MONITOR_BATCH,
         )
         super().__init__(rate_value, monitor)
         self._qd_max = np.array(np.broadcast_to(np.asarray(qd_max, dtype=float), (6,)))
