@@ -91,8 +91,8 @@ class RunProgress:
     def _magnitude(self, vector: npt.ArrayLike) -> float:
         """What :meth:`Limits.magnitude` gives for one (3,) vector, in plain floats (per tick:
         numpy's per-call overhead was most of the hook's cost)."""
-        values = vector if isinstance(vector, np.ndarray) else np.asarray(vector, dtype=float)
-        x, y, z = (float(v) for v in values.tolist())
+        values = vector if type(vector) is np.ndarray else np.asarray(vector, dtype=float)
+        x, y, z = values.tolist()
         if self._limits.per_axis:
             return float(max(abs(x), abs(y), abs(z)))
         return math.sqrt(x * x + y * y + z * z)

@@ -76,7 +76,7 @@ class PlanCursor:
         self.phase: Phase
         self.segment: TrajectoryLike
         self.index = 0
-        self.held: Held | None = None
+        self._sent: tuple[Phase, int, Sample] | None = None  # see held
         #: a stop was asked for during a lead-in or run-up that cannot brake along itself:
         #: brake from the loop sample it leads into
         self.stop_pending = False
@@ -115,10 +115,13 @@ class PlanCursor:
     def sample(self) -> Sample:
         """The sample under the cursor."""
         seg, k = self.segment, self.index
-        q = np.array(seg.quat_xyzw[k], dtype=np.float64)
-        if self.sign < 0:
-            q = -q
-        q.setflags(write=False)
+        q = seg.quat_xyzw[k]
+        if self.sign < 0 or type(q) is not np.ndarray or q.dtype != np.float64 or q.flags.writeable:
+            # a copy unless it is a read-only float64 row of the plan (nothing can change it)
+            q = np.array(q, dtype=np.float64)
+            if self.sign < 0:
+                q = -q
+            q.setflags(write=False)
         if self.phase == "loop":
             index = self.loop_index
             t = float(seg.t[k]) + self.pass_no * len(seg) / float(seg.rate)
@@ -131,10 +134,17 @@ class PlanCursor:
 
     def mark_sent(self, sample: Sample) -> None:
         """Remember `sample` (just sent, under the cursor) as what the device holds."""
-        index = self.loop_index if self.phase == "loop" else self.index
+        self._sent = (self.phase, self.loop_index if self.phase == "loop" else self.index, sample)
+
+    @property
+    def held(self) -> Held | None:
+        """The last sample sent (what the device holds), or None before the first."""
+        if self._sent is None:
+            return None
+        phase, index, sample = self._sent
         position = getattr(sample, "position", None)
-        self.held = Held(self.phase, index, np.asarray(sample.quat_xyzw),
-                         None if position is None else np.asarray(position))
+        return Held(phase, index, np.asarray(sample.quat_xyzw),
+                    None if position is None else np.asarray(position))
 
     def advance(self) -> None:
         """Move one sample on (not past the last one of the plan)."""

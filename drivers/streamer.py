@@ -449,7 +449,8 @@ class Streamer:
                     guard.active = True  # a Ctrl-C now waits until the send is recorded
                     try:
                         driver.send(sample)
-                        after_send = time.thread_time()
+                        if self._on_tick is None:  # (with a hook, the CPU is counted to here)
+                            after_send = time.thread_time()
                         sent = True
                         cursor.mark_sent(sample)
                         if switched is not None and live is not None:

@@ -60,6 +60,10 @@ FloatArray = npt.NDArray[np.float64]
 
 _TWO_PI = 2.0 * math.pi
 
+#: A run of internal ticks in the history: (time before it, tick length h, pan positions,
+#: tilt positions, pan speeds, tilt speeds, the goal followed)
+_Run = tuple[float, float, list[float], list[float], list[float], list[float], list[float]]
+
 
 def _quantised(angle: float, ticks_per_turn: int) -> float:
     """``angle`` (rad) rounded to the encoder grid (centre tick 0), in Python floats.
@@ -200,9 +204,10 @@ class SimPanTilt:
         self._goal: list[float] = self._quantise(self._x)
         self._time = 0.0
         self._ticks = 0
-        self._history: deque[tuple[float, list[float], list[float], list[float]]] = deque(
-            maxlen=self._history_length
-        )
+        # the history in runs of internal ticks, one per command (its rows are made when
+        # history is read): (time before, h, pan x, tilt x, pan v, tilt v, goal)
+        self._history: deque[_Run] = deque()
+        self._history_rows = 0
 
     def _quantise(self, angles: list[float]) -> list[float]:
         n = self._model.ticks_per_turn
@@ -285,17 +290,37 @@ class SimPanTilt:
     @property
     def history(self) -> HeadHistory:
         """The recorded internal ticks as stacked arrays (see :class:`HeadHistory`)."""
-        rows = list(self._history)
-        if not rows:
+        t: list[float] = []
+        x: list[tuple[float, float]] = []
+        v: list[tuple[float, float]] = []
+        g: list[list[float]] = []
+        for time, h, pan_x, tilt_x, pan_v, tilt_v, goal in self._history:
+            for _ in pan_x:
+                time += h  # as the ticks counted it
+                t.append(time)
+            x += zip(pan_x, tilt_x, strict=True)
+            v += zip(pan_v, tilt_v, strict=True)
+            g += [goal] * len(pan_x)
+        keep = len(t) if self._history_length is None else self._history_length
+        if not t:
             empty = np.zeros((0, 2))
             return HeadHistory(np.zeros(0), empty, empty.copy(), empty.copy())
-        t, x, v, g = zip(*rows, strict=True)
         return HeadHistory(
-            np.array(t, dtype=float),
-            np.array(x, dtype=float),
-            np.array(v, dtype=float),
-            np.array(g, dtype=float),
+            np.array(t[-keep:], dtype=float),
+            np.array(x[-keep:], dtype=float),
+            np.array(v[-keep:], dtype=float),
+            np.array(g[-keep:], dtype=float),
         )
+
+    def _record(self, run: _Run) -> None:
+        """Keep a run of internal ticks in the history (dropping runs that are too old)."""
+        history = self._history
+        history.append(run)
+        self._history_rows += len(run[2])
+        limit = self._history_length
+        if limit is not None:
+            while self._history_rows - len(history[0][2]) >= limit:
+                self._history_rows -= len(history.popleft()[2])
 
     # ----------------------------------------------------------------- commands
 
@@ -379,10 +404,10 @@ class SimPanTilt:
         x, v = self._x, self._v
         pan_x, pan_v = profile_ramp(x[0], v[0], p0, dp, dp / duration, n, vmax, amax, h)
         tilt_x, tilt_v = profile_ramp(x[1], v[1], t0, dtilt, dtilt / duration, n, vmax, amax, h)
-        goal, time, history = self._goal, self._time, self._history
-        for k in range(n):
+        self._record((self._time, h, pan_x, tilt_x, pan_v, tilt_v, self._goal))
+        time = self._time
+        for _ in range(n):
             time += h  # as _advance counts it
-            history.append((time, [pan_x[k], tilt_x[k]], [pan_v[k], tilt_v[k]], goal))
         self._x = [pan_x[-1], tilt_x[-1]]
         self._v = [pan_v[-1], tilt_v[-1]]
         self._time = time
@@ -392,7 +417,7 @@ class SimPanTilt:
         """Take ``v_new`` (a list this object owns from now on) for one tick of ``h``."""
         self._v = v_new
         self._x = [self._x[0] + v_new[0] * h, self._x[1] + v_new[1] * h]
+        self._record((self._time, h, [self._x[0]], [self._x[1]], [v_new[0]], [v_new[1]],
+                      self._goal))
         self._time += h
         self._ticks += 1
-        # the lists are never mutated in place (each tick makes new ones), so they are shared
-        self._history.append((self._time, self._x, v_new, self._goal))

@@ -267,6 +267,11 @@ class SimArm:
         """Current joint angles (rad) as 6 Python floats (a copy; the per-tick accessor)."""
         return list(self._q)
 
+    def state_lists(self) -> tuple[list[float], list[float], list[float]]:
+        """Joints, joint speeds and accelerations now, as the arm's own lists of 6 floats
+        (not copies: the arm never changes a list in place, each tick makes new ones)."""
+        return self._q, self._qd, self._qdd
+
     def velocity_list(self) -> list[float]:
         """Current joint speeds (rad/s) as 6 Python floats (a copy)."""
         return list(self._qd)
@@ -434,7 +439,12 @@ class SimArm:
             Duration of the command (s); default one controller period.
         """
         target = _joint_list(q_target, "q_target")
-        duration = self.period if dt is None else positive(dt, "dt")
+        self.servo_joints(target, self.period if dt is None else positive(dt, "dt"))
+
+    def servo_joints(self, target: list[float], duration: float) -> None:
+        """:meth:`servo_j` for a joint target the caller has checked: 6 finite Python floats
+        in a list that nobody changes afterwards (the arm keeps it), `duration` > 0 s (the
+        per-tick path of the simulated driver, which reuses the pre-flight's solutions)."""
         self._demanded = [(v - p) / duration for v, p in zip(target, self._target, strict=True)]
         self._target = target
         n = max(1, round(duration * self._rate))
@@ -518,6 +528,8 @@ class SimArm:
         sqrt = math.sqrt
         ref_new = []
         qd_new = []
+        qdd_new = []
+        q_new = []
         # min / max written as comparisons (the same choices as min(max(...)), cheaper)
         for r0, goal, x, v0, v_max in zip(ref_old, target, q, qd, vmax, strict=True):
             r = r0 + (goal - r0) * alpha
@@ -549,8 +561,15 @@ class SimArm:
                 v = v_max
             qd_new.append(v)
             ref_new.append(r)
+            qdd_new.append((v - v0) / h)  # what _advance does, in the same loop
+            q_new.append(x + v * h)
         self._reference = ref_new
-        self._advance(qd_new, h)
+        self._qdd = qdd_new
+        self._qd = qd_new
+        self._q = q_new
+        self._time += h
+        self._ticks += 1
+        self._history.append((self._time, q_new, qd_new, qdd_new, target))
 
     def _advance(self, qd_new: list[float], h: float) -> None:
         """Take ``qd_new`` (a list this object owns from now on) for one tick of ``h``."""

@@ -159,6 +159,7 @@ class SimArmDriver(SimDriverBase):
                     f"tool_position must be 3 finite values (m), got {tool_position!r}"
                 )
             self._position = p
+        self._position_key = _key(self._position)
         # pre-flight IK of the checked plans, by the sample's pose bytes: a streamed
         # sample the pre-flight solved is not solved again (the same branch-nearest
         # solution; a sample the plans did not contain, e.g. a stop from Ctrl-C, is)
@@ -225,17 +226,24 @@ class SimArmDriver(SimDriverBase):
         # small array costs about a microsecond, which made the model the bulk of a dry run.
         self._require_ready()
         index, t = int(sample.index), float(sample.t)
-        quat = np.asarray(sample.quat_xyzw, dtype=float)
+        quat = sample.quat_xyzw
+        if type(quat) is not np.ndarray or quat.dtype != np.float64 or not quat.flags.c_contiguous:
+            quat = np.ascontiguousarray(quat, dtype=float)
         position = sample_position(sample)
-        position = self._position if position is None else position
+        if position is None:
+            position, where = self._position, self._position_key
+        else:
+            where = _key(position)
         dt = self._period
         arm = self._arm
-        joints = arm.joint_list()
-        planned = self._plan_joints.get(_key(position, quat))
-        if planned is not None and max(
-            [abs(p - j) for p, j in zip(planned, joints, strict=True)]
-        ) < _SAME_BRANCH:
-            arm.servo_j(planned, dt)  # what servo_l does after solving the same pose
+        planned = self._plan_joints.get(where + quat.tobytes())
+        if planned is not None:
+            for p, j in zip(planned, arm.state_lists()[0], strict=True):
+                if abs(p - j) >= _SAME_BRANCH:
+                    planned = None  # on another branch now: solve as servo_l does
+                    break
+        if planned is not None:
+            arm.servo_joints(planned, dt)  # what servo_l does after solving the same pose
             target = planned
         else:
             pose = np.concatenate([position, Rotation.from_quat(quat).as_rotvec()])
@@ -253,7 +261,7 @@ class SimArmDriver(SimDriverBase):
         demanded = [(v - p) / dt for v, p in zip(target, self._prev_target, strict=True)]
         demanded_acc = [(v - p) / dt for v, p in zip(demanded, self._prev_demanded, strict=True)]
         self._prev_target, self._prev_demanded = target, demanded
-        joints = arm.joint_list()
+        joints, velocities, accelerations = arm.state_lists()
         self._pending.append((quat, joints))
         if len(self._pending) >= _TRACK_BATCH:
             self._flush_tracking()
@@ -262,14 +270,7 @@ class SimArmDriver(SimDriverBase):
             t, quat, sample.angular_velocity, sample.angular_acceleration, dt=dt, index=index
         )
         monitor.check_joints(t, target, demanded, demanded_acc, label="demanded", index=index)
-        monitor.check_joints(
-            t,
-            joints,
-            arm.velocity_list(),
-            arm.acceleration_list(),
-            label="actual",
-            index=index,
-        )
+        monitor.check_joints(t, joints, velocities, accelerations, label="actual", index=index)
 
     def _hold_model(self, seconds: float) -> None:
         """The arm follows the held servo target (joints at rest there after a while)."""
@@ -394,10 +395,11 @@ class SimArmDriver(SimDriverBase):
         )
 
 
-def _key(position: FloatArray, quat: FloatArray) -> bytes:
-    """The cache key of a commanded pose (its exact bytes)."""
-    return np.ascontiguousarray(position, dtype=float).tobytes() + np.ascontiguousarray(
-        quat, dtype=float).tobytes()
+def _key(position: FloatArray, quat: FloatArray | None = None) -> bytes:
+    """The cache key of a commanded pose (its exact bytes; the position's alone without
+    `quat`, which send() appends)."""
+    key = np.ascontiguousarray(position, dtype=float).tobytes()
+    return key if quat is None else key + np.ascontiguousarray(quat, dtype=float).tobytes()
 
 
 def _part_rows(stream: StreamPoses, count: int) -> list[int]:
