@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -93,6 +94,7 @@ def _brake_forward(
     data: PathData,
     lim: Limits,
     umax: FloatArray | None,
+    k: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
     """Decelerate from ``x_0 = x0`` at ``data.s[0]`` to rest; returns (s, x) of the profile.
 
@@ -101,11 +103,10 @@ def _brake_forward(
     sets of the horizon (computed here, so a gentle stop never runs into a part
     of the path it cannot take). The last interval ends where the motion stops
     (inside a grid interval when it can). Raises LimitError when the horizon is
-    too short.
+    too short. ``k`` is the horizon's controllable set (:func:`_horizon`).
     """
     n = len(v) - 1
     ds = data.ds
-    k = backward(st, v, ystar(st, v), 0.0, False)
     if x0 > k[0] * (1.0 + 1e-9) + 1e-300:
         raise LimitError("cannot stop along the path within the limits before the path ends")
     x = np.zeros(n + 1)
@@ -145,18 +146,16 @@ def _brake_backward(
     data: PathData,
     lim: Limits,
     umax: FloatArray | None,
+    k: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
     """The fastest run-up from rest into ``x_N = x_end`` at ``data.s[-1]``; returns (s, x).
 
     The time-reverse of braking: from the end, the smallest feasible ``x`` going
     down the grid until rest (inside a grid interval when it can). ``umax``
-    optionally caps ``sddot``.
+    optionally caps ``sddot``; ``k`` is the horizon's controllable set (:func:`_horizon`).
     """
     n = len(v) - 1
     ds = data.ds
-    rev = reversed_stages(st)
-    vr = np.ascontiguousarray(v[::-1])
-    k = backward(rev, vr, ystar(rev, vr), 0.0, False)[::-1]
     if x_end > k[n] * (1.0 + 1e-9) + 1e-300:
         raise LimitError("cannot reach the loop's speed from rest within the limits along the path")
     x = np.zeros(n + 1)
@@ -306,6 +305,44 @@ def _caps_for(
     return st, v
 
 
+#: The last braking horizons built (see _horizon): a lead-in or a stop tries several braking
+#: strengths on the same horizon, and only the greedy pass depends on the strength.
+_HORIZONS: list[tuple[Any, ...]] = []
+_HORIZONS_KEPT = 4
+
+
+def _horizon(loop: LoopGrid, s_a: float, x_a: float, forward: bool, periods: int,
+             lim: Limits) -> tuple[PathData, Stages, FloatArray, FloatArray]:
+    """Grid data, stages, speed caps and controllable set of a braking (`forward`) or run-up
+    horizon from (or into) ``(s_a, x_a)``: what :func:`stop_profile` and :func:`start_profile`
+    need whatever the strength, computed once for the same loop, state and limits."""
+    for entry in _HORIZONS:
+        same = entry[0]  # a timing makes a new LoopGrid per call: the same parts
+        if (same.path is loop.path and same.data is loop.data and same.corners is loop.corners
+                and same.loop_sdot is loop.loop_sdot and entry[1] == s_a and entry[2] == x_a
+                and entry[3] == forward and entry[4] == periods and entry[5] == lim):
+            found: tuple[PathData, Stages, FloatArray, FloatArray] = entry[6]
+            return found
+    data, orig = _tile(loop.path, loop.data, s_a, forward, periods)
+    st, v = _caps_for(loop, data, orig, lim)
+    # the state is given: between grid points the loop may exceed the (margined) speed cap
+    # by round-off, and braking only lowers the speed from there (or a run-up into it)
+    if forward:
+        v[0] = max(float(v[0]), x_a)
+        k = backward(st, v, ystar(st, v), 0.0, False)
+    else:
+        v[-1] = max(float(v[-1]), x_a)
+        rev = reversed_stages(st)
+        vr = np.ascontiguousarray(v[::-1])
+        k = backward(rev, vr, ystar(rev, vr), 0.0, False)[::-1]
+    v.setflags(write=False)  # shared by the attempts (and threads): read only
+    k.setflags(write=False)
+    found = (data, st, v, k)
+    _HORIZONS.insert(0, (loop, s_a, x_a, forward, periods, lim, found))
+    del _HORIZONS[_HORIZONS_KEPT:]
+    return found
+
+
 def _umax(data: PathData, lim: Limits, strength: float) -> FloatArray | None:
     """Cap on |sddot| per interval: ``strength`` times what the acceleration limit allows."""
     if strength >= 1.0:
@@ -326,13 +363,9 @@ def stop_profile(
     path = loop.path
     last: LimitError | None = None
     for periods in (1, 4) if path.closed else (0,):
-        data, orig = _tile(path, loop.data, s_a, True, periods)
-        st, v = _caps_for(loop, data, orig, lim)
-        # the start state is given: between grid points the loop may exceed the (margined)
-        # speed cap by round-off, and braking only lowers the speed from there
-        v[0] = max(float(v[0]), x_a)
+        data, st, v, k = _horizon(loop, s_a, x_a, True, periods, lim)
         try:
-            s_pts, x = _brake_forward(st, v, x_a, data, lim, _umax(data, lim, strength))
+            s_pts, x = _brake_forward(st, v, x_a, data, lim, _umax(data, lim, strength), k)
         except LimitError as exc:
             last = exc
             continue
@@ -351,11 +384,9 @@ def start_profile(
     path = loop.path
     last: LimitError | None = None
     for periods in (1, 4) if path.closed else (0,):
-        data, orig = _tile(path, loop.data, s_a, False, periods)
-        st, v = _caps_for(loop, data, orig, lim)
-        v[-1] = max(float(v[-1]), x_a)  # the state to arrive in is given (see stop_profile)
+        data, st, v, k = _horizon(loop, s_a, x_a, False, periods, lim)
         try:
-            s_pts, x = _brake_backward(st, v, x_a, data, lim, _umax(data, lim, strength))
+            s_pts, x = _brake_backward(st, v, x_a, data, lim, _umax(data, lim, strength), k)
         except LimitError as exc:
             last = exc
             continue
