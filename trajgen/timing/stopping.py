@@ -131,6 +131,8 @@ def stream_ok(
         j = np.concatenate([before.angular_jerk, j])
         t = np.concatenate([before.t, t])
     traj = Trajectory(t, quat.align_signs(q), w, a, j, rate, False, source=source)
+    if not traj.verify(limits, oversample=None).ok:
+        return False  # a subset of the checks fails: the resampled ones need not be made
     return traj.verify(limits).ok
 
 
