@@ -69,13 +69,16 @@ class RunProgress:
         if self._start is None:
             self._start = info.deadline
         self._elapsed = info.sent_at - self._start
-        self._late_max = max(self._late_max, info.lateness)
+        if info.lateness > self._late_max:
+            self._late_max = info.lateness
         sample = info.sample
         mag_v = self._magnitude(sample.angular_velocity)
+        if mag_v > self._peak_v:
+            self._peak_v = mag_v
         mag_a = self._magnitude(sample.angular_acceleration)
-        self._peak_v = max(self._peak_v, mag_v)
-        self._peak_a = max(self._peak_a, mag_a)
-        done_before = self._completed()
+        if mag_a > self._peak_a:
+            self._peak_a = mag_a
+        done_before = self._loop  # self._completed(), as the last tick told
         self._phase, self._loop = info.phase, info.loop
         self._plan = info.plan
         if self._tty:

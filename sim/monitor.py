@@ -666,9 +666,10 @@ class LimitMonitor:
             self._record(violation)
 
     def _enqueue(self, entry: Entry) -> None:
-        assert self._queue is not None
-        self._queue.append(entry)
-        if len(self._queue) >= self._batch:
+        queue = self._queue
+        assert queue is not None
+        queue.append(entry)
+        if len(queue) >= self._batch:
             self.flush()
 
     def _replay(self, queue: list[Entry]) -> None:

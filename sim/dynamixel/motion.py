@@ -85,24 +85,40 @@ def profile_ramp(
     """
     xs: list[float] = []
     vs: list[float] = []
-    finite = math.isfinite(amax)
-    dv = amax * h
     sqrt, copysign = math.sqrt, math.copysign
+    if not math.isfinite(amax):
+        for i in range(1, n + 1):
+            error = (start + delta * (i / n)) - x
+            magnitude = abs(error)
+            desired = feedforward + copysign(magnitude / h, error)  # brake is inf
+            if desired < -vmax:
+                desired = -vmax
+            if desired > vmax:
+                desired = vmax
+            x = x + desired * h
+            v = desired
+            xs.append(x)
+            vs.append(v)
+        return xs, vs
+    dv = amax * h
+    two_amax = 2.0 * amax  # 2.0 * amax * magnitude is (2.0 * amax) * magnitude
     for i in range(1, n + 1):
         error = (start + delta * (i / n)) - x
         magnitude = abs(error)
-        brake = sqrt(2.0 * amax * magnitude) if finite else math.inf
+        brake = sqrt(two_amax * magnitude)
         closing = magnitude / h
         desired = feedforward + copysign(brake if brake < closing else closing, error)
         if desired < -vmax:
             desired = -vmax
-        if desired > vmax:
+        elif desired > vmax:
             desired = vmax
-        if finite:
-            if desired < v - dv:
-                desired = v - dv
-            if desired > v + dv:
-                desired = v + dv
+        low = v - dv
+        if desired < low:
+            desired = low
+        else:
+            high = v + dv
+            if desired > high:
+                desired = high
         x = x + desired * h
         v = desired
         xs.append(x)

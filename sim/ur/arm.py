@@ -186,6 +186,7 @@ class SimArm:
         self._vmax: list[float] = np.broadcast_to(
             np.asarray(model.joint_velocity_limits, dtype=float), (6,)).tolist()
         self._amax = float(model.joint_acceleration_limit)
+        self._consts = (math.nan, 0.0, 0.0)  # (h, alpha, gain) of the last tick length
         self._home = _joint_vector(home_joints, "home_joints")
         self.reset(self._home)
 
@@ -515,8 +516,11 @@ class SimArm:
         # Joint by joint in Python floats (the same IEEE operations as the vector form
         # ``clip(ff + sign(e) min(|e| (1 - exp(-g h)) / h, sqrt(2 a |e|)), ...)``, without
         # numpy's per-call overhead on 6-vectors).
-        alpha = 1.0 - math.exp(-h / self._lookahead)
-        gain = (1.0 - math.exp(-self._gain * h)) / h
+        consts = self._consts
+        if consts[0] != h:  # the same tick length as last time, nearly always
+            alpha = 1.0 - math.exp(-h / self._lookahead)
+            consts = self._consts = (h, alpha, (1.0 - math.exp(-self._gain * h)) / h)
+        _, alpha, gain = consts
         amax = self._amax
         step = amax * h
         ref_old = self._reference

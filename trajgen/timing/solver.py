@@ -349,15 +349,26 @@ def _range(st: Stages, side: int, i: int, z: float) -> tuple[float, float]:
 
     ``side`` 0: ``x_i`` for ``x_{i+1} = z``; 1: ``x_{i+1}`` for ``x_i = z`` (as :func:`_rows`).
     """
+    # In Python floats (one interval's few numbers; numpy's per-call overhead was most of a
+    # braking pass): the same operations, and numpy's max/min choice (the last of equals).
     if st.per_axis:
-        a, b = st.c[2 * side][:, i], st.c[2 * side + 1][:, i]
-        return float(np.max(-a - b * z)), float(np.min(a - b * z))
-    p, e, d = (c[:, i] for c in st.c[3 * side : 3 * side + 3])
-    disc = e - d * z * z
-    if np.any(disc < -1e-12 * e):
+        lo, hi = -math.inf, math.inf
+        for a, b in zip(st.c[2 * side][:, i].tolist(), st.c[2 * side + 1][:, i].tolist(),
+                        strict=True):
+            low, high = -a - b * z, a - b * z
+            lo = low if low >= lo else lo
+            hi = high if high <= hi else hi
+        return lo, hi
+    p0, p1 = st.c[3 * side][:, i].tolist()
+    e0, e1 = st.c[3 * side + 1][:, i].tolist()
+    d0, d1 = st.c[3 * side + 2][:, i].tolist()
+    disc0, disc1 = e0 - d0 * z * z, e1 - d1 * z * z
+    if disc0 < -1e-12 * e0 or disc1 < -1e-12 * e1:
         return math.inf, -math.inf
-    sq = np.sqrt(np.maximum(disc, 0.0))
-    return float(np.max(p * z - sq)), float(np.min(p * z + sq))
+    sq0 = math.sqrt(disc0 if disc0 > 0.0 else 0.0)
+    sq1 = math.sqrt(disc1 if disc1 > 0.0 else 0.0)
+    low0, low1, high0, high1 = p0 * z - sq0, p1 * z - sq1, p0 * z + sq0, p1 * z + sq1
+    return (low0 if low0 > low1 else low1), (high0 if high0 < high1 else high1)
 
 
 def y_range(st: Stages, i: int, x: float) -> tuple[float, float]:
