@@ -383,8 +383,11 @@ class SimArmDriver(SimDriverBase):
         positions = stream.poses[:, :3]
         rows = _part_rows(stream, len(quats))
         listed = joints.tolist()
+        # the keys of all samples at once: each row's position and quaternion bytes, as _key
+        keyed = np.ascontiguousarray(np.column_stack([positions[rows], quats]), dtype=float)
+        raw, size = keyed.tobytes(), keyed.shape[1] * keyed.itemsize
         for i, row in enumerate(rows):
-            self._plan_joints[_key(positions[row], quats[i])] = listed[row]
+            self._plan_joints[raw[i * size:(i + 1) * size]] = listed[row]
 
     # ----------------------------------------------------------------- report
 
