@@ -35,7 +35,7 @@ from trajgen.drivers.dynamixel.geometry import (
 )
 from trajgen.drivers.validate import check_rate, positive
 from trajgen.sim.base import SimDeviceReport, SimDriverBase
-from trajgen.sim.dynamixel.head import SimPanTilt, TiltOutOfRange
+from trajgen.sim.dynamixel.head import SimPanTilt, TiltOutOfRange, quantised
 from trajgen.sim.monitor import MONITOR_BATCH, LimitMonitor, LimitsLike
 
 from trajgen.limits import Limits
@@ -273,7 +273,7 @@ class SimPanTiltDriver(SimDriverBase):
         if zenith_distance < self._near_zenith:
             self._max_pan_rate_near_zenith = max(self._max_pan_rate_near_zenith, abs(rates[0]))
         self._max_roll = max(self._max_roll, abs(roll))
-        self._pending.append((quat, self._head.present_list()))
+        self._pending.append((quat, self._head.position_list()))  # encoder reading: at flush
         if len(self._pending) >= _TRACK_BATCH:
             self._flush_tracking()
 
@@ -308,7 +308,7 @@ class SimPanTiltDriver(SimDriverBase):
         if not self._pending:
             return
         quats = np.array([p[0] for p in self._pending])
-        pos = np.array([p[1] for p in self._pending])
+        pos = quantised(np.array([p[1] for p in self._pending]), self._head.model.ticks_per_turn)
         self._pending = []
         commanded = Rotation.from_quat(quats)
         actual = pan_tilt_to_rotation(pos[:, 0], pos[:, 1]) * self._mount.inv()

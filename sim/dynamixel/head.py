@@ -76,6 +76,15 @@ def _quantised(angle: float, ticks_per_turn: int) -> float:
     return float(-ticks if x < 0.0 else ticks) * (_TWO_PI / ticks_per_turn)
 
 
+def quantised(angles: npt.ArrayLike, ticks_per_turn: int) -> FloatArray:
+    """:func:`_quantised` of every angle (rad): the same IEEE operations, vectorised."""
+    x = np.asarray(angles, dtype=np.float64) * (ticks_per_turn / _TWO_PI)
+    ticks = np.floor(np.abs(x) + 0.5)
+    signed = np.where(x < 0.0, -ticks, ticks) + 0.0  # + 0.0: a whole tick count has no -0
+    out: FloatArray = signed * (_TWO_PI / ticks_per_turn)
+    return out
+
+
 class TiltOutOfRange(Unreachable):
     """A tilt goal lies outside the head's tilt range (the goal is refused, not clamped).
 
@@ -267,6 +276,11 @@ class SimPanTilt:
     def present_list(self) -> list[float]:
         """:attr:`present_position` as 2 Python floats (the per-tick accessor)."""
         return self._quantise(self._x)
+
+    def position_list(self) -> list[float]:
+        """True ``(pan, tilt)`` (rad) as the head's own list of 2 floats (not a copy: the head
+        never changes it in place); :func:`quantised` of it is :meth:`present_list`."""
+        return self._x
 
     def velocity_list(self) -> list[float]:
         """:attr:`velocities` as 2 Python floats (a copy)."""

@@ -150,3 +150,15 @@ def test_profile_ramp_is_profile_step_repeated(
         _, v = profile_step(x, v, start + delta * (i / n), feedforward, 4.8, amax, h)
         x = x + v * h
         assert (xs[i - 1], vs[i - 1]) == (x, v)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-40.0, 40.0, allow_nan=False), min_size=1, max_size=50))
+def test_vectorised_quantisation_is_the_per_angle_one(angles: list[float]) -> None:
+    """The driver quantises the encoder readings of a batch at once: the same floats."""
+    from trajgen.sim.dynamixel.head import _quantised, quantised
+
+    angles += [0.0, -0.0, math.pi / 4096, -math.pi / 4096]  # zeros and half ticks
+    got = quantised(np.array(angles), 4096)
+    want = np.array([_quantised(a, 4096) for a in angles])
+    assert np.array_equal(got, want) and np.array_equal(np.signbit(got), np.signbit(want))
