@@ -212,14 +212,15 @@ class LimitMonitor:
         self._labels: dict[str, tuple[str, str]] = {}
         self._checked = 0
         self._stream: tuple[int, float] | None = None
-        self._queue: list[Entry] | None = None
+        # queued checks by kind (and label), each (call number, entry); see monitor_batch
+        self._queue: dict[tuple[str, str], list[tuple[int, Entry]]] | None = None
         self._queued = 0
         if batch is not None:
             if isinstance(batch, bool) or int(batch) < 1:
                 raise ValueError(f"batch must be a positive int or None, got {batch!r}")
             if self._raise:
                 raise ValueError("batch cannot be used with raise_on_first (it raises at the call)")
-            self._queue, self._batch = [], int(batch)
+            self._queue, self._batch = {}, int(batch)
             self._batch_cfg = Batch(
                 None if limits is None else float(limits.max_angular_velocity),
                 None if limits is None else float(limits.max_angular_acceleration),
@@ -430,8 +431,8 @@ class LimitMonitor:
         else:
             h = positive(dt, "dt")
         if self._queue is not None:
-            self._enqueue(("c", float(t), quat_xyzw, angular_velocity, angular_acceleration, h,
-                           index, self._stream))
+            self._enqueue(("c", ""), ("c", float(t), quat_xyzw, angular_velocity,
+                                      angular_acceleration, h, index, self._stream))
             return []
         time = float(t)
         q = _unit_quaternion(quat_xyzw, "quat_xyzw")
@@ -521,7 +522,7 @@ class LimitMonitor:
             quantities = ("joint velocity" + suffix, "joint acceleration" + suffix)
             self._labels[label] = quantities
         if self._queue is not None:
-            self._enqueue(("j", label, time, q, qd, qdd, index, self._stream))
+            self._enqueue(("j", label), ("j", label, time, q, qd, qdd, index, self._stream))
             return []
         found: list[Violation] = []
         if q is not None:
@@ -577,7 +578,7 @@ class LimitMonitor:
             self._labels[key] = quantities
         if self._queue is not None:
             both = pan_acceleration is not None and tilt_acceleration is not None
-            self._enqueue(("x", label, time, [pan_rate, tilt_rate],
+            self._enqueue(("x", label), ("x", label, time, [pan_rate, tilt_rate],
                            [pan_acceleration, tilt_acceleration] if both else None, index,
                            self._stream))
             return []
@@ -634,7 +635,8 @@ class LimitMonitor:
             raise ValueError(f"value must be finite, got {value!r}")
         lim = positive(limit, "limit")
         if self._queue is not None:
-            self._enqueue(("v", float(t), quantity, axis, v, lim, unit, index, self._stream))
+            self._enqueue(("v", ""), ("v", float(t), quantity, axis, v, lim, unit, index,
+                                      self._stream))
             return []
         return self._check_list(float(t), quantity, (axis,), [abs(v)], [lim], unit, self._tol,
                                 index)
@@ -646,16 +648,16 @@ class LimitMonitor:
         queue = self._queue
         if not queue:
             return
-        self._queue = []
+        self._queue, self._queued = {}, 0
         state = CommandState(self._prev_q, self._prev_w, self._prev_a, self._prev_carried_a)
         outcome = evaluate(queue, self._batch_cfg, state)
         if outcome is None:  # not vectorisable: call by call (raises what a call raises)
-            self._replay(queue)
+            self._replay(sorted(e for rows in queue.values() for e in rows))
             return
         s = outcome.state
         self._prev_q, self._prev_w, self._prev_a, self._prev_carried_a = s.q, s.w, s.a, \
             s.carried_a
-        self._checked += sum(1 for e in queue if e[0] == "c")
+        self._checked += len(queue.get(("c", ""), ()))
         for quantity, (ratio, _, peak) in outcome.peaks.items():
             old = self._peaks.get(quantity)
             if old is None or ratio > old.ratio:
@@ -665,18 +667,23 @@ class LimitMonitor:
             self._counts[violation.quantity] = self._counts.get(violation.quantity, 0) + 1
             self._record(violation)
 
-    def _enqueue(self, entry: Entry) -> None:
+    def _enqueue(self, key: tuple[str, str], entry: Entry) -> None:
         queue = self._queue
         assert queue is not None
-        queue.append(entry)
-        if len(queue) >= self._batch:
+        seq = self._queued
+        rows = queue.get(key)
+        if rows is None:
+            rows = queue[key] = []
+        rows.append((seq, entry))
+        self._queued = seq + 1
+        if seq + 1 >= self._batch:
             self.flush()
 
-    def _replay(self, queue: list[Entry]) -> None:
+    def _replay(self, queue: list[tuple[int, Entry]]) -> None:
         saved, self._queue = self._queue, None
         where = self._stream
         try:
-            for entry in queue:
+            for _, entry in queue:
                 kind, self._stream = entry[0], entry[-1]
                 if kind == "c":
                     self.check_command(entry[1], entry[2], entry[3], entry[4], dt=entry[5],

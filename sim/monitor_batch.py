@@ -158,11 +158,14 @@ def _chain(first: list[float], rows: FloatArray) -> FloatArray:
     return np.concatenate([np.asarray(first, dtype=np.float64)[None, :], rows[:-1]])
 
 
+#: the queued calls of a batch and where their time, index and stream location are
+Meta = tuple[list[tuple[int, Entry]], int, int, int]
+
+
 def _tool(out: _Collect, cfg: Batch, sub: int, quantity: str, vec: FloatArray, limit: float,
-          unit: str, tol: float, meta: tuple[list[int], list[float], list[Any], list[Any]]
-          ) -> bool:
+          unit: str, tol: float, meta: Meta) -> bool:
     """One tool quantity over the batch (``LimitMonitor._tool_check`` per row)."""
-    seqs, times, indices, wheres = meta
+    rows, t_at, index_at, where_at = meta
     if cfg.per_axis:
         values = np.abs(vec)
         top = values.max(axis=1)
@@ -177,22 +180,22 @@ def _tool(out: _Collect, cfg: Batch, sub: int, quantity: str, vec: FloatArray, l
         return False
     k = int(ratio.argmax())
     names = _WORLD if cfg.per_axis else ("norm",)
-    out.peak(quantity, float(ratio[k]), seqs[k], lambda: Peak(
-        float(ratio[k]), times[k], names[int(comp[k])], float(top[k]), limit, unit))
+    out.peak(quantity, float(ratio[k]), rows[k][0], lambda: Peak(
+        float(ratio[k]), rows[k][1][t_at], names[int(comp[k])], float(top[k]), limit, unit))
     bound = limit * (1.0 + tol)
     for r in np.flatnonzero(top > bound).tolist():
+        seq, e = rows[r]
         for c, v in enumerate(values[r].tolist()):
             if v > bound:
-                out.found.append((seqs[r], sub, c, Violation(
-                    times[r], quantity, names[c], v, limit, unit, indices[r], *_at(wheres[r]))))
+                out.found.append((seq, sub, c, Violation(
+                    e[t_at], quantity, names[c], v, limit, unit, e[index_at], *_at(e[where_at]))))
     return True
 
 
 def _listed(out: _Collect, sub: int, quantity: str, names: Sequence[str], vals: FloatArray,
-            limits: list[float], unit: str, tol: float,
-            meta: tuple[list[int], list[float], list[Any], list[Any]]) -> bool:
+            limits: list[float], unit: str, tol: float, meta: Meta) -> bool:
     """One per-name quantity over the batch (``LimitMonitor._check_list`` per row)."""
-    seqs, times, indices, wheres = meta
+    rows, t_at, index_at, where_at = meta
     mags = np.abs(vals)
     lims = np.asarray(limits, dtype=np.float64)
     ratios = mags / lims
@@ -202,13 +205,14 @@ def _listed(out: _Collect, sub: int, quantity: str, names: Sequence[str], vals: 
     comp = ratios.argmax(axis=1)
     k = int(top.argmax())
     i = int(comp[k])
-    out.peak(quantity, float(top[k]), seqs[k], lambda: Peak(
-        float(top[k]), times[k], names[i], float(mags[k, i]), limits[i], unit))
+    out.peak(quantity, float(top[k]), rows[k][0], lambda: Peak(
+        float(top[k]), rows[k][1][t_at], names[i], float(mags[k, i]), limits[i], unit))
     for r in np.flatnonzero(top > 1.0 + tol - 1e-12).tolist():
+        seq, e = rows[r]
         for c, (v, lim) in enumerate(zip(mags[r].tolist(), limits, strict=True)):
             if v > lim * (1.0 + tol):
-                out.found.append((seqs[r], sub, c, Violation(
-                    times[r], quantity, names[c], v, lim, unit, indices[r], *_at(wheres[r]))))
+                out.found.append((seq, sub, c, Violation(
+                    e[t_at], quantity, names[c], v, lim, unit, e[index_at], *_at(e[where_at]))))
     return True
 
 
@@ -254,8 +258,7 @@ def _commands(out: _Collect, cfg: Batch, state: CommandState, rows: list[tuple[i
     a_fd = (w_fd - _chain(state.w, w_fd)) / h
     j_fd = (a_fd - _chain(state.a, a_fd)) / h
     j_carried = (a - _chain(state.carried_a, a)) / h
-    meta = ([sq for sq, _ in rows], [e[1] for _, e in rows], [e[6] for _, e in rows],
-            [e[7] for _, e in rows])
+    meta: Meta = (rows, 1, 6, 7)
     v_max, a_max, j_max = cfg.v_max, cfg.a_max, cfg.j_max
     if v_max is not None and a_max is not None:
         strict, loose = cfg.tol, cfg.fd_tol
@@ -288,8 +291,7 @@ def _joints(out: _Collect, cfg: Batch, label: str, rows: list[tuple[int, Entry]]
     if q is None or qd is None or qdd is None:
         return False
     quantities = cfg.labels[label]
-    meta = ([sq for sq, _ in rows], [e[2] for _, e in rows], [e[6] for _, e in rows],
-            [e[7] for _, e in rows])
+    meta: Meta = (rows, 2, 6, 7)
     if cfg.qd_max is not None and not _listed(out, 0, quantities[0], cfg.joint_names, qd,
                                               cfg.qd_max, "rad/s", cfg.tol, meta):
         return False
@@ -303,8 +305,7 @@ def _axes(out: _Collect, cfg: Batch, label: str, rows: list[tuple[int, Entry]]) 
     if rates is None:
         return False
     quantities = cfg.labels["axes " + label]
-    meta = ([sq for sq, _ in rows], [e[2] for _, e in rows], [e[5] for _, e in rows],
-            [e[6] for _, e in rows])
+    meta: Meta = (rows, 2, 5, 6)
     if cfg.axis_v_max is not None and not _listed(out, 0, quantities[0], cfg.axis_names,
                                                   rates, cfg.axis_v_max, "rad/s", cfg.tol, meta):
         return False
@@ -320,31 +321,29 @@ def _axes(out: _Collect, cfg: Batch, label: str, rows: list[tuple[int, Entry]]) 
                                              cfg.axis_a_max, "rad/s^2", cfg.tol, meta)
 
 
-def evaluate(queue: list[Entry], cfg: Batch, state: CommandState) -> Outcome | None:
-    """Evaluate `queue` (in call order) vectorised; None: replay it call by call instead."""
-    commands: list[tuple[int, Entry]] = []
-    groups: dict[tuple[str, str], list[tuple[int, Entry]]] = {}
-    values: list[tuple[int, Entry]] = []
-    for seq, entry in enumerate(queue):
-        kind = entry[0]
-        if kind == "c":
-            commands.append((seq, entry))
-        elif kind == "v":
-            values.append((seq, entry))
-        else:
-            groups.setdefault((kind, entry[1]), []).append((seq, entry))
+def evaluate(queue: dict[tuple[str, str], list[tuple[int, Entry]]], cfg: Batch,
+             state: CommandState) -> Outcome | None:
+    """Evaluate the queued calls vectorised: `queue` holds them by kind (``"c"``, ``"j"``,
+    ``"x"``, ``"v"``) and label, each with its number in the order of the calls. None: replay
+    them call by call instead."""
     out = _Collect()
     new_state = state
+    commands = queue.get(("c", ""))
     if commands:
         found = _commands(out, cfg, state, commands)
         if found is None:
             return None
         new_state = found
-    for (kind, label), rows in groups.items():
-        ok = _joints(out, cfg, label, rows) if kind == "j" else _axes(out, cfg, label, rows)
+    for (kind, label), rows in queue.items():
+        if kind == "j":
+            ok = _joints(out, cfg, label, rows)
+        elif kind == "x":
+            ok = _axes(out, cfg, label, rows)
+        else:
+            continue
         if not ok:
             return None
-    for seq, (_, t, quantity, axis, value, limit, unit, index, where) in values:
+    for seq, (_, t, quantity, axis, value, limit, unit, index, where) in queue.get(("v", ""), []):
         v = abs(value)
         ratio = v / limit
         out.peak(quantity, ratio, seq, lambda t=t, axis=axis, v=v, limit=limit, unit=unit,
