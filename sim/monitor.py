@@ -93,7 +93,7 @@ _WORLD_AXES = ("x", "y", "z")
 
 #: Checks the simulated drivers queue before evaluating them together (``batch``); a dry
 #: run raising at the first violation checks each at once.
-MONITOR_BATCH = 4096
+MONITOR_BATCH = 2048
 
 
 def _non_negative(value: float, name: str) -> float:

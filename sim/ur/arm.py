@@ -100,6 +100,19 @@ class ArmHistory:
         return int(self.t.shape[0])
 
 
+#: Ticks of history kept as rows before they are stacked into arrays.
+_BLOCK = 256
+
+
+def _stacked(rows: list[tuple[float, list[float], list[float], list[float], list[float]]]
+             ) -> tuple[FloatArray, ...]:
+    """History rows as arrays: t (N,), joints, speeds, accelerations, targets (N, 6)."""
+    if not rows:
+        empty = np.zeros((0, 6))
+        return np.zeros(0), empty, empty.copy(), empty.copy(), empty.copy()
+    return tuple(np.array(column, dtype=float) for column in zip(*rows, strict=True))
+
+
 def _joint_vector(q: npt.ArrayLike, name: str) -> FloatArray:
     arr = np.array(q, dtype=float)
     if arr.shape != (6,):
@@ -220,9 +233,12 @@ class SimArm:
         self._time = 0.0
         self._ticks = 0
         self._start_position = np.asarray(forward(self._model, q)[:3, 3], dtype=float)
-        self._history: deque[
-            tuple[float, list[float], list[float], list[float], list[float]]
-        ] = deque(maxlen=self._history_length)
+        # the last ticks as rows of floats, and older ones stacked into blocks of arrays
+        # (kept as rows they would be freed long after, cold: a long dry run slowed by 20%)
+        self._history: list[tuple[float, list[float], list[float], list[float], list[float]]]
+        self._history = []
+        self._blocks: deque[tuple[FloatArray, ...]] = deque()
+        self._block_rows = 0
 
     @property
     def model(self) -> URModel:
@@ -313,18 +329,23 @@ class SimArm:
     @property
     def history(self) -> ArmHistory:
         """The recorded ticks as stacked arrays (see :class:`ArmHistory`)."""
-        rows = list(self._history)
-        if not rows:
-            empty = np.zeros((0, 6))
-            return ArmHistory(np.zeros(0), empty, empty.copy(), empty.copy(), empty.copy())
-        t, q, qd, qdd, tgt = zip(*rows, strict=True)
-        return ArmHistory(
-            np.array(t, dtype=float),
-            np.array(q, dtype=float),
-            np.array(qd, dtype=float),
-            np.array(qdd, dtype=float),
-            np.array(tgt, dtype=float),
-        )
+        blocks = [*self._blocks, _stacked(self._history)]
+        keep = self._history_length
+        columns = [np.concatenate([b[c] for b in blocks]) for c in range(5)]
+        if keep is not None:
+            columns = [c[max(0, len(c) - keep):] for c in columns]
+        return ArmHistory(*columns)
+
+    def _recorded(self) -> None:
+        """Stack the rows of the last ticks into a block; drop blocks older than the history."""
+        block = _stacked(self._history)
+        self._history = []
+        self._blocks.append(block)
+        self._block_rows += len(block[0])
+        keep = self._history_length
+        if keep is not None:
+            while self._block_rows - len(self._blocks[0][0]) >= keep:
+                self._block_rows -= len(self._blocks.popleft()[0])
 
     # ----------------------------------------------------------------- kinematics
 
@@ -573,7 +594,10 @@ class SimArm:
         self._q = q_new
         self._time += h
         self._ticks += 1
-        self._history.append((self._time, q_new, qd_new, qdd_new, target))
+        history = self._history
+        history.append((self._time, q_new, qd_new, qdd_new, target))
+        if len(history) >= _BLOCK:
+            self._recorded()
 
     def _advance(self, qd_new: list[float], h: float) -> None:
         """Take ``qd_new`` (a list this object owns from now on) for one tick of ``h``."""
@@ -584,3 +608,5 @@ class SimArm:
         self._ticks += 1
         # the lists are never mutated in place (each tick makes new ones), so they are shared
         self._history.append((self._time, self._q, qd_new, self._qdd, self._target))
+        if len(self._history) >= _BLOCK:
+            self._recorded()

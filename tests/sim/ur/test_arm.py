@@ -166,3 +166,17 @@ def test_bad_arguments() -> None:
         arm.pose_for(Rotation.identity(2))
     with pytest.raises(ValueError, match="position"):
         arm.pose_for(Rotation.identity(), [0.0, 0.0])
+
+
+def test_history_keeps_the_last_ticks_across_blocks() -> None:
+    """The history is kept in blocks of ticks: a bounded one is the tail of an unbounded one."""
+    bounded, full = SimArm(history_length=300), SimArm()
+    for k in range(1000):
+        target = np.asarray(HOME_JOINTS) + 0.05 * np.sin(0.01 * k)
+        bounded.servo_j(target, 0.002)
+        full.servo_j(target, 0.002)
+    short, long = bounded.history, full.history
+    assert len(short) == 300 and len(long) == 1000
+    for name in ("t", "joints", "joint_velocities", "joint_accelerations", "target_joints"):
+        assert np.array_equal(getattr(short, name), getattr(long, name)[-300:])
+    assert long.t[-1] == full.time
