@@ -12,13 +12,17 @@ run, on the simulators ``sim-arm`` (500 Hz) and ``sim-pan-tilt`` (100 Hz). Timer
   shared machine the wall time also counts waiting for a core), pre-flight, lead-in and
   final-stop planning of every plan included;
 - in a separate run (the timers cost about a microsecond a call), the driver's ``send``
-  (the device model and the monitor per tick) and ``LimitMonitor.check_*`` (the monitor
-  alone), in CPU time.
+  (the device model and the monitor per tick), ``LimitMonitor.check_*`` and
+  ``LimitMonitor.flush`` (the monitor alone: the simulated drivers queue the checks and
+  evaluate them in batches, inside ``send`` when the queue is full, else when the driver
+  stops or reports) and the drivers' ``_flush_tracking`` (the tracking error, computed in
+  batches: part of the device model), in CPU time.
 
-"Streamer" is the stream's CPU time minus the time inside ``send`` (sample lookup,
-pacing with the virtual clock, bookkeeping, the progress line, and the pre-flight), per
-tick. The real-time factor is the motion's duration over the stream's wall time (and over
-its CPU time); the whole command's wall time (imports, planning, reporting) is given too.
+"Streamer" is the stream's CPU time minus the time inside ``send`` and the monitor's and
+the model's batches outside it (sample lookup, pacing with the virtual clock, bookkeeping,
+the progress line, and the pre-flight), per tick. The real-time factor is the motion's
+duration over the stream's wall time (and over its CPU time); the whole command's wall time
+(imports, planning, reporting) is given too.
 Each case is run ``--repeats`` times (best kept); the long cases (20 and 30 loops) show
 the per-tick cost once the fixed planning cost is spread out. The markdown is printed and
 written to ``bench/results_dryrun.md``.
@@ -56,19 +60,30 @@ class Timers:
         self.cpu: dict[str, float] = {}
         self.calls: dict[str, int] = {}
         self._undo: list[Callable[[], None]] = []
+        self._active: set[str] = set()
 
     def wrap(self, owner: Any, name: str, key: str) -> None:
+        """Time calls of ``owner.name`` under `key`; a call made inside another call of the
+        same key is not counted again, one made inside ``send`` is counted as ``key + "@send"``
+        too (what the rest of the stream did is told apart from what the send did)."""
         original = getattr(owner, name)
 
         def timed(*args: Any, **kwargs: Any) -> Any:
+            if key in self._active:
+                return original(*args, **kwargs)
+            self._active.add(key)
             c0 = time.thread_time()
             t0 = time.perf_counter()
             try:
                 return original(*args, **kwargs)
             finally:
+                cpu = time.thread_time() - c0
+                self._active.discard(key)
                 self.totals[key] = self.totals.get(key, 0.0) + time.perf_counter() - t0
-                self.cpu[key] = self.cpu.get(key, 0.0) + time.thread_time() - c0
+                self.cpu[key] = self.cpu.get(key, 0.0) + cpu
                 self.calls[key] = self.calls.get(key, 0) + 1
+                if key != "send" and "send" in self._active:
+                    self.cpu[key + "@send"] = self.cpu.get(key + "@send", 0.0) + cpu
 
         setattr(owner, name, timed)
         self._undo.append(lambda: setattr(owner, name, original))
@@ -88,8 +103,10 @@ def run_case(keys: str, driver: str, loops: int, split: bool) -> dict[str, float
     if split:
         timers.wrap(SimArmDriver, "send", "send")
         timers.wrap(SimPanTiltDriver, "send", "send")
-        for name in ("check_command", "check_joints", "check_axes", "check_value"):
+        for name in ("check_command", "check_joints", "check_axes", "check_value", "flush"):
             timers.wrap(LimitMonitor, name, "monitor")
+        timers.wrap(SimArmDriver, "_flush_tracking", "tracking")
+        timers.wrap(SimPanTiltDriver, "_flush_tracking", "tracking")
     out = io.StringIO()
     t0 = time.perf_counter()
     try:
@@ -113,7 +130,9 @@ def run_case(keys: str, driver: str, loops: int, split: bool) -> dict[str, float
     stream = timers.totals["stream"]
     cpu = timers.cpu["stream"]
     send = timers.cpu.get("send", 0.0)
-    monitor = timers.cpu.get("monitor", 0.0)
+    monitor = timers.cpu.get("monitor", 0.0)  # all of it, in send or not
+    monitor_out = monitor - timers.cpu.get("monitor@send", 0.0)
+    tracking_out = timers.cpu.get("tracking", 0.0) - timers.cpu.get("tracking@send", 0.0)
     return {
         "samples": samples,
         "rate": rate,
@@ -123,8 +142,8 @@ def run_case(keys: str, driver: str, loops: int, split: bool) -> dict[str, float
         "whole": whole,
         "factor": motion / stream,
         "factor_cpu": motion / cpu,
-        "streamer_us": 1e6 * (cpu - send) / ticks,
-        "model_us": 1e6 * (send - monitor) / ticks,
+        "streamer_us": 1e6 * (cpu - send - monitor_out - tracking_out) / ticks,
+        "model_us": 1e6 * (send - (monitor - monitor_out) + tracking_out) / ticks,
         "monitor_us": 1e6 * monitor / ticks,
     }
 
@@ -154,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
         "(`Streamer.run`: pre-flight, lead-in and stop planning included) and over its CPU "
         "time (this thread's; on a loaded machine the wall time also counts waiting for a "
         "core). Per-tick split: CPU microseconds per tick, from one more run with the driver's "
-        "`send` and the monitor's checks timed (Streamer = the stream's CPU time less `send`).",
+        "`send`, the monitor's checks and batches and the model's tracking batches timed "
+        "(Streamer = the stream's CPU time less those).",
         "",
         "| command | ticks | motion (s) | stream wall (s) | x real time (wall) "
         "| x real time (CPU) | target | met (wall / CPU) | whole command (s) | Streamer / tick "
