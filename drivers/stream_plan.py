@@ -115,9 +115,12 @@ class PlanCursor:
     def sample(self) -> Sample:
         """The sample under the cursor."""
         seg, k = self.segment, self.index
-        q = seg.quat_xyzw[k]
-        if self.sign < 0 or type(q) is not np.ndarray or q.dtype != np.float64 or q.flags.writeable:
-            # a copy unless it is a read-only float64 row of the plan (nothing can change it)
+        rows = seg.quat_xyzw
+        q = rows[k]
+        if (self.sign < 0 or type(rows) is not np.ndarray or rows.dtype != np.float64
+                or rows.flags.writeable or not rows.flags.owndata):
+            # a copy unless it is a row of a read-only float64 array that owns its data (as a
+            # Trajectory's do): nothing can change that row
             q = np.array(q, dtype=np.float64)
             if self.sign < 0:
                 q = -q
