@@ -69,13 +69,16 @@ class RunProgress:
         if self._start is None:
             self._start = info.deadline
         self._elapsed = info.sent_at - self._start
-        self._late_max = max(self._late_max, info.lateness)
+        if info.lateness > self._late_max:
+            self._late_max = info.lateness
         sample = info.sample
         mag_v = self._magnitude(sample.angular_velocity)
+        if mag_v > self._peak_v:
+            self._peak_v = mag_v
         mag_a = self._magnitude(sample.angular_acceleration)
-        self._peak_v = max(self._peak_v, mag_v)
-        self._peak_a = max(self._peak_a, mag_a)
-        done_before = self._completed()
+        if mag_a > self._peak_a:
+            self._peak_a = mag_a
+        done_before = self._loop  # self._completed(), as the last tick told
         self._phase, self._loop = info.phase, info.loop
         self._plan = info.plan
         if self._tty:
@@ -91,8 +94,8 @@ class RunProgress:
     def _magnitude(self, vector: npt.ArrayLike) -> float:
         """What :meth:`Limits.magnitude` gives for one (3,) vector, in plain floats (per tick:
         numpy's per-call overhead was most of the hook's cost)."""
-        values = vector if isinstance(vector, np.ndarray) else np.asarray(vector, dtype=float)
-        x, y, z = (float(v) for v in values.tolist())
+        values = vector if type(vector) is np.ndarray else np.asarray(vector, dtype=float)
+        x, y, z = values.tolist()
         if self._limits.per_axis:
             return float(max(abs(x), abs(y), abs(z)))
         return math.sqrt(x * x + y * y + z * z)

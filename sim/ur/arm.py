@@ -100,6 +100,19 @@ class ArmHistory:
         return int(self.t.shape[0])
 
 
+#: Ticks of history kept as rows before they are stacked into arrays.
+_BLOCK = 256
+
+
+def _stacked(rows: list[tuple[float, list[float], list[float], list[float], list[float]]]
+             ) -> tuple[FloatArray, ...]:
+    """History rows as arrays: t (N,), joints, speeds, accelerations, targets (N, 6)."""
+    if not rows:
+        empty = np.zeros((0, 6))
+        return np.zeros(0), empty, empty.copy(), empty.copy(), empty.copy()
+    return tuple(np.array(column, dtype=float) for column in zip(*rows, strict=True))
+
+
 def _joint_vector(q: npt.ArrayLike, name: str) -> FloatArray:
     arr = np.array(q, dtype=float)
     if arr.shape != (6,):
@@ -186,6 +199,7 @@ class SimArm:
         self._vmax: list[float] = np.broadcast_to(
             np.asarray(model.joint_velocity_limits, dtype=float), (6,)).tolist()
         self._amax = float(model.joint_acceleration_limit)
+        self._consts = (math.nan, 0.0, 0.0)  # (h, alpha, gain) of the last tick length
         self._home = _joint_vector(home_joints, "home_joints")
         self.reset(self._home)
 
@@ -219,9 +233,12 @@ class SimArm:
         self._time = 0.0
         self._ticks = 0
         self._start_position = np.asarray(forward(self._model, q)[:3, 3], dtype=float)
-        self._history: deque[
-            tuple[float, list[float], list[float], list[float], list[float]]
-        ] = deque(maxlen=self._history_length)
+        # the last ticks as rows of floats, and older ones stacked into blocks of arrays
+        # (kept as rows they would be freed long after, cold: a long dry run slowed by 20%)
+        self._history: list[tuple[float, list[float], list[float], list[float], list[float]]]
+        self._history = []
+        self._blocks: deque[tuple[FloatArray, ...]] = deque()
+        self._block_rows = 0
 
     @property
     def model(self) -> URModel:
@@ -267,6 +284,11 @@ class SimArm:
         """Current joint angles (rad) as 6 Python floats (a copy; the per-tick accessor)."""
         return list(self._q)
 
+    def state_lists(self) -> tuple[list[float], list[float], list[float]]:
+        """Joints, joint speeds and accelerations now, as the arm's own lists of 6 floats
+        (not copies: the arm never changes a list in place, each tick makes new ones)."""
+        return self._q, self._qd, self._qdd
+
     def velocity_list(self) -> list[float]:
         """Current joint speeds (rad/s) as 6 Python floats (a copy)."""
         return list(self._qd)
@@ -307,18 +329,23 @@ class SimArm:
     @property
     def history(self) -> ArmHistory:
         """The recorded ticks as stacked arrays (see :class:`ArmHistory`)."""
-        rows = list(self._history)
-        if not rows:
-            empty = np.zeros((0, 6))
-            return ArmHistory(np.zeros(0), empty, empty.copy(), empty.copy(), empty.copy())
-        t, q, qd, qdd, tgt = zip(*rows, strict=True)
-        return ArmHistory(
-            np.array(t, dtype=float),
-            np.array(q, dtype=float),
-            np.array(qd, dtype=float),
-            np.array(qdd, dtype=float),
-            np.array(tgt, dtype=float),
-        )
+        blocks = [*self._blocks, _stacked(self._history)]
+        keep = self._history_length
+        columns = [np.concatenate([b[c] for b in blocks]) for c in range(5)]
+        if keep is not None:
+            columns = [c[max(0, len(c) - keep):] for c in columns]
+        return ArmHistory(*columns)
+
+    def _recorded(self) -> None:
+        """Stack the rows of the last ticks into a block; drop blocks older than the history."""
+        block = _stacked(self._history)
+        self._history = []
+        self._blocks.append(block)
+        self._block_rows += len(block[0])
+        keep = self._history_length
+        if keep is not None:
+            while self._block_rows - len(self._blocks[0][0]) >= keep:
+                self._block_rows -= len(self._blocks.popleft()[0])
 
     # ----------------------------------------------------------------- kinematics
 
@@ -434,7 +461,12 @@ class SimArm:
             Duration of the command (s); default one controller period.
         """
         target = _joint_list(q_target, "q_target")
-        duration = self.period if dt is None else positive(dt, "dt")
+        self.servo_joints(target, self.period if dt is None else positive(dt, "dt"))
+
+    def servo_joints(self, target: list[float], duration: float) -> None:
+        """:meth:`servo_j` for a joint target the caller has checked: 6 finite Python floats
+        in a list that nobody changes afterwards (the arm keeps it), `duration` > 0 s (the
+        per-tick path of the simulated driver, which reuses the pre-flight's solutions)."""
         self._demanded = [(v - p) / duration for v, p in zip(target, self._target, strict=True)]
         self._target = target
         n = max(1, round(duration * self._rate))
@@ -505,8 +537,11 @@ class SimArm:
         # Joint by joint in Python floats (the same IEEE operations as the vector form
         # ``clip(ff + sign(e) min(|e| (1 - exp(-g h)) / h, sqrt(2 a |e|)), ...)``, without
         # numpy's per-call overhead on 6-vectors).
-        alpha = 1.0 - math.exp(-h / self._lookahead)
-        gain = (1.0 - math.exp(-self._gain * h)) / h
+        consts = self._consts
+        if consts[0] != h:  # the same tick length as last time, nearly always
+            alpha = 1.0 - math.exp(-h / self._lookahead)
+            consts = self._consts = (h, alpha, (1.0 - math.exp(-self._gain * h)) / h)
+        _, alpha, gain = consts
         amax = self._amax
         step = amax * h
         ref_old = self._reference
@@ -518,6 +553,8 @@ class SimArm:
         sqrt = math.sqrt
         ref_new = []
         qd_new = []
+        qdd_new = []
+        q_new = []
         # min / max written as comparisons (the same choices as min(max(...)), cheaper)
         for r0, goal, x, v0, v_max in zip(ref_old, target, q, qd, vmax, strict=True):
             r = r0 + (goal - r0) * alpha
@@ -549,8 +586,18 @@ class SimArm:
                 v = v_max
             qd_new.append(v)
             ref_new.append(r)
+            qdd_new.append((v - v0) / h)  # what _advance does, in the same loop
+            q_new.append(x + v * h)
         self._reference = ref_new
-        self._advance(qd_new, h)
+        self._qdd = qdd_new
+        self._qd = qd_new
+        self._q = q_new
+        self._time += h
+        self._ticks += 1
+        history = self._history
+        history.append((self._time, q_new, qd_new, qdd_new, target))
+        if len(history) >= _BLOCK:
+            self._recorded()
 
     def _advance(self, qd_new: list[float], h: float) -> None:
         """Take ``qd_new`` (a list this object owns from now on) for one tick of ``h``."""
@@ -561,3 +608,5 @@ class SimArm:
         self._ticks += 1
         # the lists are never mutated in place (each tick makes new ones), so they are shared
         self._history.append((self._time, self._q, qd_new, self._qdd, self._target))
+        if len(self._history) >= _BLOCK:
+            self._recorded()
